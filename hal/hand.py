@@ -1,0 +1,163 @@
+"""The BH8-280 hand: F1, F2, F3 flexion and SPREAD.
+
+Each finger has an inner (proximal) link driven by its motor and an outer
+(distal) link coupled to it at 1/3 of the inner angle through the TorqueSwitch;
+when the inner link is blocked the clutch breaks away and only the outer link
+keeps closing. F1 and F2 rotate symmetrically about the palm by SPREAD; F3 is
+fixed opposite them.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from hal._values import FloatArray, frozen_vector
+
+FINGERS = ("F1", "F2", "F3")
+MOTORS = ("F1", "F2", "F3", "SPREAD")
+N_FINGERS = 3
+N_MOTORS = 4
+
+
+class FingerStatus(IntEnum):
+    """Motion status of a hand motor (OWD's done/moving/stalled)."""
+
+    IDLE = 0
+    MOVING = 1
+    REACHED = 2
+    STALLED = 3
+
+
+class HandMode(IntEnum):
+    """Control mode of a hand motor (the puck modes that matter to a controller)."""
+
+    IDLE = 0
+    POSITION = 1  # value: goal angle [rad] (inner link for a finger), at max_velocity
+    VELOCITY = 2  # value: inner-link (or spread) speed [rad/s]
+    TORQUE = 3  # value: torque at the inner joint (or spread) [N m]
+
+
+@dataclass(frozen=True)
+class HandGeometry:
+    """Dimensions of the BH8-280 [m, rad] (Barrett wiki, GraspIt)."""
+
+    knuckle_radius: float = 0.025  # palm centre to each spread (knuckle) axis
+    knuckle_to_inner: float = 0.050  # spread axis to the inner joint
+    inner_length: float = 0.070
+    distal_length: float = 0.050  # distal joint to fingertip (GraspIt: 0.055)
+    distal_offset: float = math.radians(42.0)  # fixed bend of the distal link
+    mount_offset: float = 0.060  # wrist flange to the hand base
+    palm_offset: float = 0.080  # hand base to the palm surface
+    palm_radius: float = 0.045
+
+
+@dataclass(frozen=True)
+class HandRanges:
+    """Joint ranges [rad] and motor limits of the BH8-280."""
+
+    inner: tuple[float, float] = (0.0, math.radians(140.0))
+    inner_command_max: float = 2.4  # OWD clamps finger goals here
+    outer: tuple[float, float] = (0.0, math.radians(48.0))
+    spread: tuple[float, float] = (0.0, math.pi)
+    finger_speed: float = 2.5  # OWD default [rad/s]
+    spread_speed: float = 4.3
+    finger_torque: float = 1.8  # at the inner joint [N m]; about 15 N at the fingertip
+    spread_torque: float = 1.0
+    coupling: float = 1.0 / 3.0  # outer = coupling * inner before breakaway
+
+
+BH280_GEOMETRY = HandGeometry()
+BH280_RANGES = HandRanges()
+
+
+@dataclass(frozen=True)
+class HandState:
+    """Measured hand state.
+
+    Attributes:
+        inner: inner-link angles of F1, F2, F3 [rad].
+        outer: outer-link angles relative to the inner link [rad].
+        spread: spread angle [rad].
+        status: motion status of F1, F2, F3, SPREAD.
+        breakaway: TorqueSwitch broken away, per finger.
+    """
+
+    inner: FloatArray
+    outer: FloatArray
+    spread: float
+    status: tuple[FingerStatus, FingerStatus, FingerStatus, FingerStatus] = (
+        FingerStatus.IDLE,
+    ) * 4  # type: ignore[assignment]
+    breakaway: tuple[bool, bool, bool] = (False, False, False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "inner", frozen_vector("hand.inner", self.inner, N_FINGERS))
+        object.__setattr__(self, "outer", frozen_vector("hand.outer", self.outer, N_FINGERS))
+        object.__setattr__(self, "spread", float(frozen_vector("hand.spread", [self.spread], 1)[0]))
+        if len(self.status) != N_MOTORS:
+            raise ValueError(f"hand.status: expected {N_MOTORS} values, got {len(self.status)}")
+        object.__setattr__(self, "status", tuple(FingerStatus(s) for s in self.status))
+        if len(self.breakaway) != N_FINGERS:
+            raise ValueError(f"hand.breakaway: expected {N_FINGERS} flags")
+        object.__setattr__(self, "breakaway", tuple(bool(b) for b in self.breakaway))
+
+
+@dataclass(frozen=True)
+class HandCommand:
+    """A command to the four hand motors (F1, F2, F3, SPREAD).
+
+    Attributes:
+        mode: control mode per motor.
+        value: goal per motor in the unit of its mode.
+        max_velocity: speed limit of POSITION moves [rad/s].
+        max_torque: torque limit per motor [N m].
+    """
+
+    mode: tuple[HandMode, HandMode, HandMode, HandMode]
+    value: FloatArray
+    max_velocity: FloatArray = field(default_factory=lambda: np.array([2.5, 2.5, 2.5, 4.3]))
+    max_torque: FloatArray = field(default_factory=lambda: np.array([1.8, 1.8, 1.8, 1.0]))
+
+    def __post_init__(self) -> None:
+        if len(self.mode) != N_MOTORS:
+            raise ValueError(f"hand.mode: expected {N_MOTORS} modes, got {len(self.mode)}")
+        object.__setattr__(self, "mode", tuple(HandMode(m) for m in self.mode))
+        object.__setattr__(self, "value", frozen_vector("hand.value", self.value, N_MOTORS))
+        mv = frozen_vector("hand.max_velocity", self.max_velocity, N_MOTORS)
+        mt = frozen_vector("hand.max_torque", self.max_torque, N_MOTORS)
+        if np.any(mv < 0) or np.any(mt < 0):
+            raise ValueError("hand.max_velocity/max_torque: must be >= 0")
+        object.__setattr__(self, "max_velocity", mv)
+        object.__setattr__(self, "max_torque", mt)
+
+    @classmethod
+    def hold(cls, state: HandState) -> HandCommand:
+        """Keep every motor where it is."""
+        return cls(
+            mode=(HandMode.POSITION,) * 4,  # type: ignore[arg-type]
+            value=np.array([*state.inner, state.spread]),
+        )
+
+
+class Hand(abc.ABC):
+    """A multi-fingered hand with position, velocity and torque modes."""
+
+    geometry: HandGeometry
+    ranges: HandRanges
+
+    @abc.abstractmethod
+    def read_state(self) -> HandState:
+        """The newest measured state."""
+
+    @abc.abstractmethod
+    def command(self, command: HandCommand) -> HandCommand:
+        """Apply a command; returns what was applied after clamping to the ranges.
+
+        Raises:
+            NotActiveError: the driver is not ACTIVE.
+        """

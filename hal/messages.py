@@ -1,0 +1,325 @@
+"""Wire messages: the state the driver publishes and the command it applies.
+
+Both are msgpack maps carrying a schema version ``v``. Decoding checks every
+field and raises `MessageError` naming the first one that is wrong, so a bad
+message never turns into a half-built command. Requests and replies of the
+queryables are msgpack maps too, or JSON text when the request was JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import msgpack
+import numpy as np
+
+from hal.arm import N_JOINTS, ArmCommand, ArmState
+from hal.driver import RobotState
+from hal.errors import MessageError
+from hal.force_torque import Wrench
+from hal.hand import N_FINGERS, N_MOTORS, FingerStatus, HandCommand, HandMode, HandState
+from hal.strain import RAW_MAX, RAW_MIN, StrainReading
+
+SCHEMA_VERSION = 1
+#: Largest message the codecs accept [bytes]; a state is about 600 bytes.
+MAX_MESSAGE_BYTES = 1 << 20
+
+
+class Mode(str, Enum):
+    """Driver lifecycle as seen on the wire."""
+
+    IDLE = "idle"  # configured, not commanding; brakes/PD hold in the sim
+    ACTIVE = "active"  # applying the controller's commands
+    HOLD = "hold"  # safe hold: measured position under gravity compensation
+    ESTOP = "estop"  # latched emergency stop
+    FAULT = "fault"  # a device failed; needs a re-arm
+
+
+@dataclass(frozen=True)
+class StateMsg:
+    seq: int
+    mode: Mode
+    robot: RobotState
+    reason: str = ""  # why HOLD/ESTOP/FAULT
+    cmd_seq: int = -1  # seq of the last command applied
+    missed: int = 0  # ticks without a fresh command since start
+    clamped: int = 0  # commands clamped by the driver's limits since start
+
+    @property
+    def t(self) -> float:
+        return self.robot.t
+
+
+@dataclass(frozen=True)
+class CommandMsg:
+    seq: int  # the state seq this command answers
+    arm: ArmCommand
+    hand: HandCommand
+    sent_wall: float = 0.0  # sender's wall clock, for latency measurement
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------- encoding
+
+
+def _pack(obj: Any) -> bytes:
+    return msgpack.packb(obj, use_bin_type=True)
+
+
+def encode_state(msg: StateMsg) -> bytes:
+    r = msg.robot
+    return _pack(
+        {
+            "v": SCHEMA_VERSION,
+            "seq": msg.seq,
+            "t": r.t,
+            "mode": msg.mode.value,
+            "reason": msg.reason,
+            "cmd_seq": msg.cmd_seq,
+            "missed": msg.missed,
+            "clamped": msg.clamped,
+            "arm": {"q": r.arm.q.tolist(), "dq": r.arm.dq.tolist(), "tau": r.arm.tau.tolist()},
+            "hand": {
+                "inner": r.hand.inner.tolist(),
+                "outer": r.hand.outer.tolist(),
+                "spread": r.hand.spread,
+                "strain": list(r.strain.raw),
+                "breakaway": list(r.hand.breakaway),
+                "status": [int(s) for s in r.hand.status],
+            },
+            "ft": {"force": r.ft.force.tolist(), "torque": r.ft.torque.tolist()},
+        }
+    )
+
+
+def encode_command(msg: CommandMsg) -> bytes:
+    h = msg.hand
+    body = {
+        "v": SCHEMA_VERSION,
+        "seq": msg.seq,
+        "sent_wall": msg.sent_wall,
+        "arm": {"tau": msg.arm.tau.tolist()},
+        "hand": {
+            "mode": [int(m) for m in h.mode],
+            "value": h.value.tolist(),
+            "max_velocity": h.max_velocity.tolist(),
+            "max_torque": h.max_torque.tolist(),
+        },
+    }
+    if msg.extra:
+        body["extra"] = msg.extra
+    return _pack(body)
+
+
+# ---------------------------------------------------------------- decoding
+
+
+def unpack(payload: bytes, what: str) -> dict[str, Any]:
+    """msgpack bytes -> dict, or MessageError naming `what`."""
+    if len(payload) > MAX_MESSAGE_BYTES:
+        raise MessageError(f"{what}: message of {len(payload)} bytes exceeds {MAX_MESSAGE_BYTES}")
+    try:
+        obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except Exception as exc:  # msgpack raises several unrelated types
+        raise MessageError(f"{what}: not a msgpack message ({type(exc).__name__}: {exc})") from None
+    if not isinstance(obj, dict):
+        raise MessageError(f"{what}: expected a map, got {type(obj).__name__}")
+    return obj
+
+
+def field_of(d: dict[str, Any], key: str, path: str) -> Any:
+    if key not in d:
+        raise MessageError(f"{path}.{key}: missing")
+    return d[key]
+
+
+def as_map(v: Any, path: str) -> dict[str, Any]:
+    if not isinstance(v, dict):
+        raise MessageError(f"{path}: expected a map, got {type(v).__name__}")
+    return v
+
+
+def as_int(v: Any, path: str, lo: int | None = None, hi: int | None = None) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise MessageError(f"{path}: expected an integer, got {type(v).__name__}")
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise MessageError(f"{path}: {v} outside {lo}..{hi}")
+    return v
+
+
+def as_float(v: Any, path: str, lo: float | None = None, hi: float | None = None) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise MessageError(f"{path}: expected a number, got {type(v).__name__}")
+    f = float(v)
+    if not math.isfinite(f):
+        raise MessageError(f"{path}: must be finite, got {v!r}")
+    if (lo is not None and f < lo) or (hi is not None and f > hi):
+        raise MessageError(f"{path}: {f} outside [{lo}, {hi}]")
+    return f
+
+
+def as_vector(v: Any, n: int, path: str) -> np.ndarray:
+    if not isinstance(v, (list, tuple)):
+        raise MessageError(f"{path}: expected a list of {n} numbers, got {type(v).__name__}")
+    if len(v) != n:
+        raise MessageError(f"{path}: expected {n} numbers, got {len(v)}")
+    return np.array([as_float(x, f"{path}[{i}]") for i, x in enumerate(v)])
+
+
+def _check_version(d: dict[str, Any], what: str) -> None:
+    v = as_int(field_of(d, "v", what), f"{what}.v")
+    if v != SCHEMA_VERSION:
+        raise MessageError(f"{what}.v: schema version {v} not supported (this is {SCHEMA_VERSION})")
+
+
+def decode_state(payload: bytes) -> StateMsg:
+    d = unpack(payload, "state")
+    _check_version(d, "state")
+    arm = as_map(field_of(d, "arm", "state"), "state.arm")
+    hand = as_map(field_of(d, "hand", "state"), "state.hand")
+    ft = as_map(field_of(d, "ft", "state"), "state.ft")
+    mode_s = field_of(d, "mode", "state")
+    try:
+        mode = Mode(mode_s)
+    except ValueError:
+        raise MessageError(
+            f"state.mode: {mode_s!r} is not one of {[m.value for m in Mode]}"
+        ) from None
+    strain = [as_int(x, f"state.hand.strain[{i}]", RAW_MIN, RAW_MAX)
+              for i, x in enumerate(field_of(hand, "strain", "state.hand"))]
+    status = [as_int(x, f"state.hand.status[{i}]", 0, 3)
+              for i, x in enumerate(field_of(hand, "status", "state.hand"))]
+    robot = RobotState(
+        t=as_float(field_of(d, "t", "state"), "state.t"),
+        arm=ArmState(
+            q=as_vector(field_of(arm, "q", "state.arm"), N_JOINTS, "state.arm.q"),
+            dq=as_vector(field_of(arm, "dq", "state.arm"), N_JOINTS, "state.arm.dq"),
+            tau=as_vector(field_of(arm, "tau", "state.arm"), N_JOINTS, "state.arm.tau"),
+        ),
+        hand=HandState(
+            inner=as_vector(field_of(hand, "inner", "state.hand"), N_FINGERS, "state.hand.inner"),
+            outer=as_vector(field_of(hand, "outer", "state.hand"), N_FINGERS, "state.hand.outer"),
+            spread=as_float(field_of(hand, "spread", "state.hand"), "state.hand.spread"),
+            status=tuple(FingerStatus(s) for s in status),  # type: ignore[arg-type]
+            breakaway=tuple(bool(b) for b in field_of(hand, "breakaway", "state.hand")),  # type: ignore[arg-type]
+        ),
+        strain=StrainReading(raw=tuple(strain)),  # type: ignore[arg-type]
+        ft=Wrench(
+            force=as_vector(field_of(ft, "force", "state.ft"), 3, "state.ft.force"),
+            torque=as_vector(field_of(ft, "torque", "state.ft"), 3, "state.ft.torque"),
+        ),
+    )
+    return StateMsg(
+        seq=as_int(field_of(d, "seq", "state"), "state.seq", 0),
+        mode=mode,
+        robot=robot,
+        reason=str(d.get("reason", "")),
+        cmd_seq=as_int(d.get("cmd_seq", -1), "state.cmd_seq"),
+        missed=as_int(d.get("missed", 0), "state.missed", 0),
+        clamped=as_int(d.get("clamped", 0), "state.clamped", 0),
+    )
+
+
+def decode_command(payload: bytes) -> CommandMsg:
+    """Decode and check a command. Limits are not applied here (the driver does that)."""
+    d = unpack(payload, "command")
+    _check_version(d, "command")
+    arm = as_map(field_of(d, "arm", "command"), "command.arm")
+    hand = as_map(field_of(d, "hand", "command"), "command.hand")
+    modes_raw = field_of(hand, "mode", "command.hand")
+    if not isinstance(modes_raw, (list, tuple)) or len(modes_raw) != N_MOTORS:
+        raise MessageError(f"command.hand.mode: expected {N_MOTORS} modes (0..3)")
+    modes = tuple(HandMode(as_int(m, f"command.hand.mode[{i}]", 0, 3)) for i, m in enumerate(modes_raw))
+    mv = as_vector(field_of(hand, "max_velocity", "command.hand"), N_MOTORS, "command.hand.max_velocity")
+    mt = as_vector(field_of(hand, "max_torque", "command.hand"), N_MOTORS, "command.hand.max_torque")
+    if np.any(mv < 0):
+        raise MessageError("command.hand.max_velocity: must be >= 0")
+    if np.any(mt < 0):
+        raise MessageError("command.hand.max_torque: must be >= 0")
+    extra = d.get("extra", {})
+    return CommandMsg(
+        seq=as_int(field_of(d, "seq", "command"), "command.seq", 0),
+        arm=ArmCommand(tau=as_vector(field_of(arm, "tau", "command.arm"), N_JOINTS, "command.arm.tau")),
+        hand=HandCommand(
+            mode=modes,  # type: ignore[arg-type]
+            value=as_vector(field_of(hand, "value", "command.hand"), N_MOTORS, "command.hand.value"),
+            max_velocity=mv,
+            max_torque=mt,
+        ),
+        sent_wall=as_float(d.get("sent_wall", 0.0), "command.sent_wall"),
+        extra=extra if isinstance(extra, dict) else {},
+    )
+
+
+# ------------------------------------------------- queryable requests/replies
+
+
+def _json_safe(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _json_safe(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, Enum):
+        return obj.value
+    return obj
+
+
+def decode_request(payload: bytes, what: str) -> tuple[dict[str, Any], bool]:
+    """A query payload -> (map, is_json). Empty payload = {}.
+
+    JSON is recognised from the text itself (a client such as zenoh-cli may send
+    JSON without an encoding), otherwise msgpack.
+    """
+    if len(payload) == 0:
+        return {}, False
+    if len(payload) > MAX_MESSAGE_BYTES:
+        raise MessageError(f"{what}: request of {len(payload)} bytes exceeds {MAX_MESSAGE_BYTES}")
+    head = payload.lstrip()[:1]
+    if head in (b"{", b"[") or payload.strip() in (b"null", b""):
+        try:
+            obj = json.loads(payload.decode("utf-8"), parse_constant=_reject_constant)
+        except MessageError:
+            raise
+        except Exception as exc:
+            raise MessageError(f"{what}: request is neither msgpack nor valid JSON ({exc})") from None
+        if obj is None:
+            return {}, True
+        if not isinstance(obj, dict):
+            raise MessageError(f"{what}: expected a JSON object, got {type(obj).__name__}")
+        return obj, True
+    return unpack(payload, what), False
+
+
+def _reject_constant(name: str) -> Any:
+    raise MessageError(f"request: non-finite number {name} is not allowed")
+
+
+def encode_reply(obj: dict[str, Any], as_json: bool) -> bytes:
+    safe = _json_safe(obj)
+    if as_json:
+        return json.dumps(safe).encode("utf-8")
+    return _pack(safe)
+
+
+def decode_reply(payload: bytes) -> dict[str, Any]:
+    """A reply (msgpack or JSON) -> map."""
+    head = payload.lstrip()[:1]
+    if head == b"{":
+        try:
+            obj = json.loads(payload.decode("utf-8"))
+            if isinstance(obj, dict):
+                return obj
+        except Exception:
+            pass
+    return unpack(payload, "reply")
