@@ -23,8 +23,10 @@ class Wrench:
 class ForceTorqueSensor(abc.ABC):
     """A 6-axis force/torque sensor.
 
-    The reading is what the tool side exerts on the sensor, in the sensor frame,
-    minus the last tare: the hand's own weight and inertia are in it until tared.
+    The reading is the force and torque the arm applies to the hand through the
+    sensor, in the sensor frame (z along the approach direction, out of the
+    palm), minus the last tare: pushing the hand into a surface raises +z, and
+    the hand's own weight and inertia are in it until tared.
     """
 
     @abc.abstractmethod

@@ -1,0 +1,276 @@
+"""The controller's core: one goal at a time, a command every tick.
+
+`Engine.step(state)` is called on every state message and returns the command
+for that tick. With no goal it holds the arm (gravity compensation and a joint
+PD on the posture latched when the goal ended) and the fingers. A goal is a
+primitive: a generator that receives each state and yields an `Action` (a hand
+velocity screw through Eq. 1-2, or a hold, plus a hand command); it returns an
+`Outcome`. The transport (Zenoh) lives in services/, not here.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import uuid
+from collections.abc import Callable, Generator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from control.osc import OperationalSpaceController
+from control.params import ParamError
+from control.robot import RobotModel
+from hal.arm import WAM7_LIMITS, ArmCommand
+from hal.hand import HandCommand
+from hal.messages import CommandMsg, Mode, StateMsg
+
+HOLD_KP = np.array([300.0, 600.0, 200.0, 150.0, 20.0, 20.0, 4.0])
+HOLD_KD = np.array([15.0, 25.0, 8.0, 5.0, 0.8, 0.8, 0.1])
+
+
+class EngineError(Exception):
+    """A request the engine refuses; `code` is one of bad_request, unknown_primitive, busy, not_ready."""
+
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+
+
+@dataclass
+class Action:
+    """What a primitive wants this tick.
+
+    Attributes:
+        xdot: hand velocity screw (v [m/s], w [rad/s]) in the base frame, or None to hold.
+        point: the point whose velocity `xdot` is [m] (default: the palm centre).
+        hand: a hand command, or None to keep the last one.
+    """
+
+    xdot: np.ndarray | None = None
+    point: np.ndarray | None = None
+    hand: HandCommand | None = None
+
+
+@dataclass
+class Outcome:
+    success: bool
+    stage: str
+    reason: str = ""
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Context:
+    """What a primitive may use: the robot model, the OSC, the perceived scene, a recorder."""
+
+    robot: RobotModel
+    osc: OperationalSpaceController
+    perception: dict[str, Any] | None
+    series: dict[str, list[Any]]
+    dt: float
+    memory: dict[str, Any] = field(default_factory=dict)  # shared between the stages of a sequence
+
+    def record(self, **values: Any) -> None:
+        for k, v in values.items():
+            self.series.setdefault(k, []).append(v.tolist() if isinstance(v, np.ndarray) else v)
+
+
+PrimitiveFn = Callable[[Context, dict[str, Any]], Generator[Action, StateMsg, Outcome]]
+
+
+@dataclass
+class Goal:
+    id: str
+    name: str
+    gen: Generator[Action, StateMsg, Outcome]
+    ctx: Context
+    started_wall: float
+    started_t: float | None = None
+    outcome: Outcome | None = None
+    cancel_reason: str | None = None
+
+
+class Engine:
+    """Runs primitives on the robot model; thread-safe start/cancel."""
+
+    def __init__(self, primitives: dict[str, PrimitiveFn] | None = None, dt: float = 0.002) -> None:
+        if primitives is None:
+            from control.primitives import PRIMITIVES
+
+            primitives = PRIMITIVES
+        self.primitives = dict(primitives)
+        self.dt = dt
+        self.robot = RobotModel()
+        self.osc = OperationalSpaceController(self.robot, dt=dt)
+        self._lock = threading.Lock()
+        self._goal: Goal | None = None
+        self._pending: Goal | None = None
+        self._results: dict[str, dict[str, Any]] = {}
+        self._series: dict[str, dict[str, list[Any]]] = {}
+        self._hold_q: np.ndarray | None = None
+        self._hand_cmd: HandCommand | None = None
+        self.last_state: StateMsg | None = None
+        self.perception: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------ requests
+
+    @property
+    def busy(self) -> bool:
+        return self._goal is not None or self._pending is not None
+
+    def start(self, name: str, request: dict[str, Any]) -> str:
+        """Validate and queue a goal; returns its id. Raises EngineError."""
+        if name not in self.primitives:
+            raise EngineError("unknown_primitive",
+                              f"unknown primitive {name!r}; available: {sorted(self.primitives)}")
+        if not isinstance(request, dict):
+            raise EngineError("bad_request", "request: expected a map")
+        allowed = {"params", "perceived", "surface"}
+        unknown = sorted(set(request) - allowed)
+        if unknown:
+            raise EngineError("bad_request", f"request: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+        perception = self._perception_from(request)
+        params = request.get("params", {})
+        if self.last_state is None:
+            raise EngineError("not_ready", "no state from the driver yet: is the driver running?")
+        mode = self.last_state.mode
+        if mode in (Mode.HOLD, Mode.ESTOP, Mode.FAULT):
+            raise EngineError(
+                "not_ready",
+                f"driver is in {mode.value.upper()} ({self.last_state.reason or 'no reason given'}); "
+                "re-arm it first (grasp-hal arm)",
+            )
+        series: dict[str, list[Any]] = {}
+        ctx = Context(self.robot, self.osc, perception, series, self.dt)
+        try:
+            gen = self.primitives[name](ctx, params)
+            # run the generator to its first yield lazily; parameter errors surface here
+            next(gen)
+        except ParamError as exc:
+            raise EngineError("bad_request", str(exc)) from None
+        except StopIteration as stop:
+            raise EngineError("bad_request", f"{name}: finished before starting ({stop.value})") from None
+        goal = Goal(uuid.uuid4().hex[:12], name, gen, ctx, time.monotonic())
+        with self._lock:
+            if self.busy:
+                running = (self._goal or self._pending).name  # type: ignore[union-attr]
+                raise EngineError("busy", f"busy: primitive {running!r} is running; cancel it or wait")
+            self._pending = goal
+        return goal.id
+
+    def cancel(self, reason: str = "cancelled by request") -> bool:
+        with self._lock:
+            g = self._goal or self._pending
+            if g is None:
+                return False
+            g.cancel_reason = reason
+            return True
+
+    def result(self, goal_id: str) -> dict[str, Any] | None:
+        with self._lock:
+            return self._results.get(goal_id)
+
+    def series(self, goal_id: str) -> dict[str, list[Any]] | None:
+        return self._series.get(goal_id)
+
+    def _perception_from(self, request: dict[str, Any]) -> dict[str, Any] | None:
+        from control.perception import parse_perception
+
+        try:
+            if "perceived" in request:
+                return parse_perception(request)
+        except ValueError as exc:
+            raise EngineError("bad_request", str(exc)) from None
+        return self.perception
+
+    # ---------------------------------------------------------------- tick
+
+    def step(self, state: StateMsg) -> CommandMsg:
+        """The command for this tick."""
+        self.last_state = state
+        r = state.robot
+        with self._lock:
+            if self._goal is None and self._pending is not None:
+                self._goal, self._pending = self._pending, None
+                self._goal.started_t = r.t
+                self.osc.reset()
+        goal = self._goal
+        self.robot.update(r.arm.q, r.arm.dq, r.hand)
+        action: Action | None = None
+        if goal is not None:
+            action = self._advance(goal, state)
+        if action is None or action.xdot is None:
+            if self._hold_q is None:
+                self._hold_q = r.arm.q.copy()
+            if np.max(np.abs(self._hold_q - r.arm.q)) > 0.2:  # the robot was moved (reset)
+                self._hold_q = r.arm.q.copy()
+            tau = self.robot.bias() + HOLD_KP * (self._hold_q - r.arm.q) - HOLD_KD * r.arm.dq
+        else:
+            tau, _ = self.osc.step(r.arm.q, r.arm.dq, action.xdot, action.point)
+            self._hold_q = None
+        if action is not None and action.hand is not None:
+            self._hand_cmd = action.hand
+        if self._hand_cmd is None or state.mode != Mode.ACTIVE:
+            self._hand_cmd = HandCommand.hold(r.hand)
+        if state.mode != Mode.ACTIVE:
+            self._hold_q = r.arm.q.copy()
+        tau = np.clip(tau, -WAM7_LIMITS.torque, WAM7_LIMITS.torque)
+        if not np.all(np.isfinite(tau)):
+            tau = self.robot.bias()
+        return CommandMsg(seq=state.seq, arm=ArmCommand(tau=tau), hand=self._hand_cmd,
+                          sent_wall=time.time())
+
+    def _advance(self, goal: Goal, state: StateMsg) -> Action | None:
+        outcome: Outcome | None = None
+        if goal.cancel_reason is not None:
+            outcome = Outcome(False, "cancelled", goal.cancel_reason)
+            goal.gen.close()
+        elif state.mode == Mode.IDLE:
+            return None  # waiting for the driver to be armed; the node arms it
+        elif state.mode != Mode.ACTIVE:
+            outcome = Outcome(False, "aborted", f"driver entered {state.mode.value.upper()}: {state.reason}")
+            goal.gen.close()
+        else:
+            try:
+                return goal.gen.send(state)
+            except StopIteration as stop:
+                outcome = stop.value if isinstance(stop.value, Outcome) else Outcome(True, "done")
+            except Exception as exc:  # a bug in a primitive must not kill the loop
+                outcome = Outcome(False, "error", f"{type(exc).__name__}: {exc}")
+        self._finish(goal, outcome, state)
+        return None
+
+    def abort(self, reason: str) -> None:
+        """End the running goal now (e.g. the driver disappeared)."""
+        with self._lock:
+            goal = self._goal or self._pending
+            self._pending = None
+        if goal is not None:
+            goal.gen.close()
+            self._finish(goal, Outcome(False, "aborted", reason), self.last_state)
+
+    def _finish(self, goal: Goal, outcome: Outcome, state: StateMsg | None) -> None:
+        t_end = state.robot.t if state is not None else 0.0
+        reply = {
+            "ok": True,
+            "goal_id": goal.id,
+            "primitive": goal.name,
+            "success": bool(outcome.success),
+            "stage": outcome.stage,
+            "reason": outcome.reason,
+            "metrics": outcome.metrics,
+            "duration_s": float(t_end - goal.started_t) if goal.started_t is not None else 0.0,
+            "wall_s": time.monotonic() - goal.started_wall,
+        }
+        with self._lock:
+            self._series[goal.id] = goal.ctx.series
+            while len(self._series) > 20:
+                self._series.pop(next(iter(self._series)))
+            self._results[goal.id] = reply
+            if self._goal is goal:
+                self._goal = None
+            if self._pending is goal:
+                self._pending = None

@@ -1,0 +1,115 @@
+"""Velocity-based operational-space control of the hand (paper section 3.2.1).
+
+Eq. 1 (Liegeois' resolved-rate control):
+    dq_d = J+ xdot_d + lambda (I - J+ J) grad H(q)
+with H a utility that keeps the joints away from their limits and the arm away
+from singularities (manipulability).
+
+Eq. 2 (computed torque with velocity feedback):
+    tau = M(q) ddq_d + C(q, dq) + g(q) + K_qd (dq_d - dq)
+with ddq_d the (filtered) time derivative of dq_d.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from control.robot import RobotModel
+from hal.arm import WAM7_LIMITS, WAM7_WORKING_VELOCITY
+
+
+@dataclass
+class OscGains:
+    """Gains of Eq. 1-2.
+
+    Attributes:
+        k_qd: joint velocity feedback K_qd [N m s/rad].
+        null_gain: lambda of Eq. 1 [1/s].
+        damping: damped least-squares factor of J+ near singularities.
+        accel_filter: time constant of the ddq_d differentiator [s].
+        max_joint_speed: |dq_d| cap per joint [rad/s].
+    """
+
+    k_qd: np.ndarray = field(default_factory=lambda: np.array([60.0, 60.0, 30.0, 30.0, 6.0, 6.0, 1.5]))
+    null_gain: float = 0.5
+    damping: float = 1e-3
+    accel_filter: float = 0.02
+    max_joint_speed: np.ndarray = field(default_factory=lambda: WAM7_WORKING_VELOCITY.copy())
+    posture: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.7, 0.0, 2.0, 0.0, 0.4, 0.0]))
+    posture_weight: float = 0.3
+
+
+def damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
+    """J^T (J J^T + damping I)^-1: the pseudo-inverse, damped near singularities."""
+    return J.T @ np.linalg.inv(J @ J.T + damping * np.eye(J.shape[0]))
+
+
+def joint_limit_gradient(q: np.ndarray, lower: np.ndarray = WAM7_LIMITS.lower,
+                         upper: np.ndarray = WAM7_LIMITS.upper) -> np.ndarray:
+    """Gradient of H(q) = -sum ((q - mid)/(range))^2: pushes toward mid-range."""
+    mid = (lower + upper) / 2
+    rng = upper - lower
+    return -2.0 * (q - mid) / (rng * rng) * 4.0
+
+
+class OperationalSpaceController:
+    """Turns a desired hand velocity screw into joint torques."""
+
+    def __init__(self, robot: RobotModel, gains: OscGains | None = None, dt: float = 0.002) -> None:
+        self.robot = robot
+        self.gains = gains or OscGains()
+        self.dt = dt
+        self._dq_prev: np.ndarray | None = None
+        self._ddq = np.zeros(7)
+
+    def reset(self) -> None:
+        self._dq_prev = None
+        self._ddq = np.zeros(7)
+
+    def utility_gradient(self, q: np.ndarray) -> np.ndarray:
+        g = self.gains
+        return joint_limit_gradient(q) + g.posture_weight * (g.posture - q)
+
+    def joint_velocity(self, q: np.ndarray, xdot: np.ndarray, point: np.ndarray | None = None) -> np.ndarray:
+        """Eq. 1: joint velocities tracking the screw `xdot` = (v [m/s], w [rad/s]) at `point`."""
+        J = self.robot.jacobian(point)
+        Jp = damped_pinv(J, self.gains.damping)
+        null = np.eye(7) - Jp @ J
+        dq = Jp @ xdot + self.gains.null_gain * null @ self.utility_gradient(q)
+        # keep the direction, scale the whole vector under the working speeds
+        scale = np.max(np.abs(dq) / self.gains.max_joint_speed)
+        if scale > 1.0:
+            dq = dq / scale
+        return dq
+
+    def torque(self, q: np.ndarray, dq: np.ndarray, dq_d: np.ndarray) -> np.ndarray:
+        """Eq. 2 (after `robot.update(q, dq, ...)`)."""
+        if self._dq_prev is None:
+            self._dq_prev = dq_d.copy()
+        raw = (dq_d - self._dq_prev) / self.dt
+        a = self.dt / (self.gains.accel_filter + self.dt)
+        self._ddq = (1 - a) * self._ddq + a * raw
+        self._dq_prev = dq_d.copy()
+        M = self.robot.mass_matrix()
+        return M @ self._ddq + self.robot.bias() + self.gains.k_qd * (dq_d - dq)
+
+    def step(self, q: np.ndarray, dq: np.ndarray, xdot: np.ndarray,
+             point: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Eq. 1 then Eq. 2; returns (tau, dq_d). `robot.update` must have been called."""
+        dq_d = self.joint_velocity(q, xdot, point)
+        return self.torque(q, dq, dq_d), dq_d
+
+
+def pose_error(pos: np.ndarray, rot: np.ndarray, pos_d: np.ndarray, rot_d: np.ndarray) -> np.ndarray:
+    """6-vector (position error; orientation error as a rotation vector), base frame."""
+    r_err = rot_d @ rot.T
+    angle = np.arccos(np.clip((np.trace(r_err) - 1) / 2, -1.0, 1.0))
+    if angle < 1e-9:
+        w = np.zeros(3)
+    else:
+        w = angle / (2 * np.sin(angle)) * np.array(
+            [r_err[2, 1] - r_err[1, 2], r_err[0, 2] - r_err[2, 0], r_err[1, 0] - r_err[0, 1]]
+        )
+    return np.concatenate([pos_d - pos, w])

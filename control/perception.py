@@ -1,0 +1,130 @@
+"""The perceived scene a primitive works from: object pose (with the
+perception system's error), the object's shape, and the support surface.
+
+All in the robot base frame (DH frame 0). The controller never sees the
+true pose: this is what a camera would give it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+def _vec(v: Any, n: int, name: str) -> np.ndarray:
+    if not isinstance(v, (list, tuple)) or len(v) != n:
+        raise ValueError(f"{name}: expected a list of {n} numbers")
+    out = []
+    for i, x in enumerate(v):
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+            raise ValueError(f"{name}[{i}]: expected a finite number, got {x!r}")
+        out.append(float(x))
+    return np.array(out)
+
+
+def quat_to_mat(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def parse_perception(msg: dict[str, Any]) -> dict[str, Any]:
+    """Check a perceived scene: {"perceived": {"pos", "quat"}, "surface": {"point", "normal"},
+    "spec": object spec (optional, for its bounding shape), "object": name}."""
+    if not isinstance(msg, dict):
+        raise ValueError("perceived: expected a map")
+    p = msg.get("perceived")
+    if not isinstance(p, dict):
+        raise ValueError("perceived: expected {\"pos\": [x, y, z], \"quat\": [w, x, y, z]}")
+    pos = _vec(p.get("pos"), 3, "perceived.pos")
+    quat = _vec(p.get("quat"), 4, "perceived.quat")
+    if np.linalg.norm(quat) < 1e-6:
+        raise ValueError("perceived.quat: must not be zero")
+    if np.linalg.norm(pos) > 2.0:
+        raise ValueError(f"perceived.pos: {pos.tolist()} is beyond the arm's reach (2 m)")
+    quat = quat / np.linalg.norm(quat)
+    surface = msg.get("surface")
+    if surface is None:
+        normal = quat_to_mat(quat)[:, 2]
+        point = pos.copy()
+    else:
+        if not isinstance(surface, dict):
+            raise ValueError("surface: expected {\"point\": [x, y, z], \"normal\": [x, y, z]}")
+        point = _vec(surface.get("point"), 3, "surface.point")
+        normal = _vec(surface.get("normal"), 3, "surface.normal")
+        if np.linalg.norm(normal) < 1e-6:
+            raise ValueError("surface.normal: must not be zero")
+        normal = normal / np.linalg.norm(normal)
+    out = {"pos": pos, "quat": quat, "rot": quat_to_mat(quat),
+           "surface_point": point, "surface_normal": normal}
+    spec = msg.get("spec")
+    out["extent"] = _extent(spec)
+    out["mass"], out["com"] = _mass_com(spec)
+    out["object"] = msg.get("object", "")
+    return out
+
+
+def _extent(spec: Any) -> np.ndarray:
+    """Half-extents of the object's bounding box in its own frame [m] (a default
+    small object when no shape is known)."""
+    if not isinstance(spec, dict) or not isinstance(spec.get("parts"), list):
+        return np.array([0.08, 0.02, 0.02])
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    for part in spec["parts"]:
+        try:
+            pos = _vec(part.get("pos", [0, 0, 0]), 3, "part.pos")
+            size = [float(x) for x in part.get("size", [])]
+            euler = _vec(part.get("euler_deg", [0, 0, 0]), 3, "part.euler_deg")
+        except (ValueError, TypeError, AttributeError):
+            continue
+        t = part.get("type")
+        if t == "box" and len(size) == 3:
+            half = np.array(size)
+        elif t in ("cylinder", "capsule") and len(size) >= 2:
+            r, h = size[0], size[1] + (size[0] if t == "capsule" else 0.0)
+            half = np.array([r, r, h])
+        elif t == "sphere" and size:
+            half = np.full(3, size[0])
+        elif t == "ellipsoid" and len(size) == 3:
+            half = np.array(size)
+        else:
+            continue
+        rot = _euler_xyz(np.radians(euler))
+        ext = np.abs(rot) @ half
+        lo = np.minimum(lo, pos - ext)
+        hi = np.maximum(hi, pos + ext)
+    if not np.all(np.isfinite(lo)):
+        return np.array([0.08, 0.02, 0.02])
+    return (hi - lo) / 2
+
+
+def _euler_xyz(e: np.ndarray) -> np.ndarray:
+    def rx(a: float) -> np.ndarray:
+        return np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+
+    def ry(a: float) -> np.ndarray:
+        return np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+
+    def rz(a: float) -> np.ndarray:
+        return np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+
+    return rx(e[0]) @ ry(e[1]) @ rz(e[2])
+
+
+def _mass_com(spec: Any) -> tuple[float | None, np.ndarray]:
+    """Total mass [kg] and centre of mass in the object frame, from an object spec."""
+    try:
+        parts = spec["parts"]
+        masses = np.array([float(p["mass"]) for p in parts])
+        pos = np.array([[float(x) for x in p.get("pos", [0, 0, 0])] for p in parts])
+        if np.all(np.isfinite(masses)) and masses.sum() > 0 and np.all(np.isfinite(pos)):
+            return float(masses.sum()), (masses[:, None] * pos).sum(axis=0) / masses.sum()
+    except (TypeError, KeyError, ValueError, AttributeError):
+        pass
+    return None, np.zeros(3)

@@ -1,0 +1,20 @@
+"""The primitives served by the controller, by name."""
+
+from control.primitives.basic import hand, move
+from control.primitives.grasping import grasp
+from control.primitives.landing import land
+from control.primitives.release import release
+from control.primitives.sequence import launch, pick_and_place
+from control.primitives.transport import lift, transport
+
+PRIMITIVES = {
+    "move": move,
+    "hand": hand,
+    "launch": launch,
+    "land": land,
+    "grasp": grasp,
+    "lift": lift,
+    "transport": transport,
+    "release": release,
+    "pick_and_place": pick_and_place,
+}

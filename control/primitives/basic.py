@@ -1,0 +1,63 @@
+"""Simple primitives: move the palm to a pose, set the fingers."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from control.engine import Action, Context, Outcome
+from control.params import param, parse
+from control.perception import quat_to_mat
+from control.primitives.common import Prim, all_settled, finger_cmd, move_to_pose
+
+
+@dataclass(frozen=True)
+class MoveParams:
+    pos: tuple = param((0.55, 0.0, -0.10), -1.5, 1.5, "palm position [m, base frame]", size=3)
+    quat: tuple = param((0.0, 0.0, 1.0, 0.0), -1.0, 1.0, "palm orientation (w, x, y, z)", size=4)
+    speed: float = param(0.10, 0.005, 0.5, "linear speed [m/s]")
+    timeout_s: float = param(20.0, 0.5, 120.0, "give up after [s]")
+
+
+def move(ctx: Context, raw: dict) -> Prim:
+    p = parse(MoveParams, raw)
+    q = np.array(p.quat)
+    if np.linalg.norm(q) < 0.5:
+        from control.params import ParamError
+
+        raise ParamError("params.quat: must be a unit quaternion")
+    if np.linalg.norm(np.array(p.pos)) > 1.1:
+        from control.params import ParamError
+
+        raise ParamError(f"params.pos: {list(p.pos)} is out of the arm's reach (1.1 m from the shoulder)")
+    state = yield Action()
+    ok = yield from move_to_pose(ctx, np.array(p.pos), quat_to_mat(q), speed=p.speed,
+                                 timeout_s=p.timeout_s, first=state)
+    err = float(np.linalg.norm(ctx.robot.palm_pose().pos - np.array(p.pos)))
+    return Outcome(ok, "move", "" if ok else "did not reach the pose in time", {"position_error_m": err})
+
+
+@dataclass(frozen=True)
+class HandParams:
+    inner: tuple = param((0.7, 0.7, 0.7), 0.0, 2.4, "inner-link goals F1, F2, F3 [rad]", size=3)
+    spread: float = param(1.047, 0.0, 3.1416, "spread goal [rad]")
+    speed: float = param(1.0, 0.05, 2.5, "finger speed [rad/s]")
+    torque: float = param(1.2, 0.1, 1.8, "finger torque limit [N m]")
+    timeout_s: float = param(5.0, 0.1, 60.0, "give up after [s]")
+
+
+def hand(ctx: Context, raw: dict) -> Prim:
+    p = parse(HandParams, raw)
+    state = yield Action()
+    cmd = finger_cmd(p.inner, p.spread, p.speed, p.torque)
+    t0 = state.robot.t
+    state = yield Action(xdot=np.zeros(6), hand=cmd)
+    while state.robot.t - t0 < 0.05 or not (all_settled(state) and all_settled(state, range(3, 4))):
+        if state.robot.t - t0 > p.timeout_s:
+            return Outcome(False, "hand", "fingers did not settle in time",
+                           {"inner": state.robot.hand.inner.tolist()})
+        state = yield Action(xdot=np.zeros(6))
+    h = state.robot.hand
+    return Outcome(True, "hand", "", {"inner": h.inner.tolist(), "spread": h.spread,
+                                      "status": [s.name.lower() for s in h.status]})

@@ -1,0 +1,154 @@
+"""Pieces shared by the primitives: sensing (filtered wrist force, strain
+contacts), finger commands, and small motion generators."""
+
+from __future__ import annotations
+
+from collections.abc import Generator
+from typing import Any
+
+import numpy as np
+
+from control.engine import Action, Context, Outcome
+from control.osc import pose_error
+from hal.hand import FingerStatus, HandCommand, HandMode
+from hal.messages import StateMsg
+from hal.strain import RAW_MAX, RAW_MIN
+
+Prim = Generator[Action, StateMsg, Outcome]
+
+
+class SensorFault(RuntimeError):
+    """A sensor reading is stale, frozen, saturated or non-finite."""
+
+
+class ForceFilter:
+    """First-order low-pass of the wrist force, in the base frame [N].
+
+    OWD filters the F/T at 20 Hz; the default cutoff here is the same.
+    """
+
+    def __init__(self, dt: float, cutoff_hz: float = 20.0) -> None:
+        tau = 1.0 / (2 * np.pi * cutoff_hz)
+        self.a = dt / (tau + dt)
+        self.value: np.ndarray | None = None
+        self._last_raw: np.ndarray | None = None
+        self._same = 0
+
+    def update(self, state: StateMsg, ft_rot: np.ndarray) -> np.ndarray:
+        raw = state.robot.ft.force
+        if not np.all(np.isfinite(raw)):
+            raise SensorFault("wrist F/T reading is not finite")
+        if self._last_raw is not None and np.array_equal(raw, self._last_raw):
+            self._same += 1
+            if self._same > 50:  # 100 ms of bit-identical noisy readings: frozen
+                raise SensorFault("wrist F/T reading frozen for 100 ms")
+        else:
+            self._same = 0
+        self._last_raw = raw
+        f = ft_rot @ raw  # sensor frame -> base frame
+        self.value = f if self.value is None else (1 - self.a) * self.value + self.a * f
+        return self.value
+
+
+class StrainWatch:
+    """Strain change from a reference, contact flags with hysteresis, fault checks."""
+
+    def __init__(self, threshold: float, limit: float) -> None:
+        self.threshold = threshold
+        self.limit = limit
+        self.ref: np.ndarray | None = None
+        self._acc: list[np.ndarray] = []
+        self.contact = np.zeros(3, dtype=bool)
+        self._count = np.zeros(3, dtype=int)
+        self._last: np.ndarray | None = None
+        self._same = 0
+        self.max_delta = np.zeros(3)
+
+    def record_ref(self, state: StateMsg, n: int = 10) -> bool:
+        """Accumulate reference samples; True once `n` are in."""
+        self._acc.append(np.array(state.robot.strain.raw, dtype=float))
+        if len(self._acc) >= n:
+            self.ref = np.mean(self._acc, axis=0)
+            return True
+        return False
+
+    def update(self, state: StateMsg) -> np.ndarray:
+        s = np.array(state.robot.strain.raw, dtype=float)
+        if np.any(s >= RAW_MAX) or np.any(s <= RAW_MIN):
+            raise SensorFault(f"strain gauge saturated: {s.astype(int).tolist()}")
+        if self._last is not None and np.array_equal(s, self._last):
+            self._same += 1
+            if self._same > 100:
+                raise SensorFault("strain readings frozen for 200 ms")
+        else:
+            self._same = 0
+        self._last = s
+        assert self.ref is not None
+        d = np.abs(s - self.ref)
+        self.max_delta = np.maximum(self.max_delta, d)
+        on = d > self.threshold
+        off = d < self.threshold * 0.5
+        self._count = np.where(on, self._count + 1, np.where(off, 0, self._count))
+        # latched: a finger that has touched stays down (Algorithm 1 only sets flags)
+        self.contact = self.contact | (self._count >= 3)
+        return d
+
+
+def finger_cmd(inner: tuple[float, float, float] | np.ndarray, spread: float,
+               speed: float = 1.0, torque: float = 1.8,
+               modes: tuple[HandMode, ...] | None = None) -> HandCommand:
+    return HandCommand(
+        mode=modes or (HandMode.POSITION,) * 4,  # type: ignore[arg-type]
+        value=np.array([*inner, spread], dtype=float),
+        max_velocity=np.array([speed, speed, speed, 2.0]),
+        max_torque=np.array([torque, torque, torque, 1.0]),
+    )
+
+
+def all_settled(state: StateMsg, fingers: range = range(3)) -> bool:
+    st = state.robot.hand.status
+    return all(st[i] in (FingerStatus.REACHED, FingerStatus.STALLED) for i in fingers)
+
+
+def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: float = 0.10,
+                 ang_speed: float = 0.5, tol: float = 0.004, ang_tol: float = 0.02,
+                 timeout_s: float = 20.0, hand: HandCommand | None = None,
+                 first: StateMsg | None = None) -> Generator[Action, StateMsg, bool]:
+    """Servo the palm to (pos_d, rot_d) with a saturated P law on the velocity screw."""
+    state = first if first is not None else (yield Action(hand=hand))
+    t0 = state.robot.t
+    k = 2.0
+    while True:
+        pose = ctx.robot.palm_pose()
+        e = pose_error(pose.pos, pose.rot, pos_d, rot_d)
+        if np.linalg.norm(e[:3]) < tol and np.linalg.norm(e[3:]) < ang_tol:
+            return True
+        if state.robot.t - t0 > timeout_s:
+            return False
+        v = k * e[:3]
+        w = k * e[3:]
+        nv, nw = np.linalg.norm(v), np.linalg.norm(w)
+        if nv > speed:
+            v *= speed / nv
+        if nw > ang_speed:
+            w *= ang_speed / nw
+        state = yield Action(xdot=np.concatenate([v, w]), hand=hand)
+        hand = None
+
+
+def hold_for(seconds: float, hand: HandCommand | None = None,
+             first: StateMsg | None = None) -> Generator[Action, StateMsg, StateMsg]:
+    state = first if first is not None else (yield Action(hand=hand))
+    t0 = state.robot.t
+    while state.robot.t - t0 < seconds:
+        state = yield Action(xdot=np.zeros(6), hand=hand)
+        hand = None
+    return state
+
+
+def summary(values: np.ndarray) -> list[float]:
+    return [float(x) for x in np.asarray(values).ravel()]
+
+
+def new_metrics() -> dict[str, Any]:
+    return {"max_strain_delta": [0.0, 0.0, 0.0], "max_wrist_force_n": 0.0}

@@ -1,0 +1,145 @@
+"""Compliant grasping (paper section 4.2, Algorithm 2, Eq. 4).
+
+Two loops run together: the hand moves along the palm normal compliant to the
+wrist force (v = K_fp F_d, F_d = F(t) - F_r - F_t, F_r recorded at the start),
+keeping the fingertips on the surface, while the fingers close along
+waypoints; the next waypoints go out only when every finger has reached its
+current one (synchronisation). *pinch* stops each finger at object contact
+(strain change, stall or breakaway); *envelop* then pushes the hand down with
+extra finger torque so the object slips toward the palm, and closes fully.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from control.engine import Action, Context, Outcome
+from control.params import param, parse
+from control.primitives.common import ForceFilter, Prim, SensorFault, StrainWatch, finger_cmd
+from hal.hand import FingerStatus
+
+
+@dataclass(frozen=True)
+class GraspParams:
+    mode: str = param("pinch", choices=("pinch", "envelop"), doc="pinch (fingertips) or envelop")
+    k_fp: float = param(0.010, 0.0, 0.1, "K_fp [m/s/N]")
+    f_attract: float = param(2.0, -10.0, 15.0, "F_t during closing [N]")
+    deadband: float = param(0.3, 0.0, 5.0, "deadband on F_d [N]")
+    max_speed: float = param(0.04, 0.001, 0.1, "cap on the hand speed [m/s]")
+    final_inner: float = param(2.0, 0.5, 2.4, "last waypoint of the inner links [rad]")
+    waypoints: float = param(10, 1, 50, "number of waypoints from the pre-shape to final_inner")
+    finger_speed: float = param(0.4, 0.05, 2.5, "finger speed between waypoints [rad/s]")
+    finger_torque: float = param(1.3, 0.1, 1.8, "finger torque limit while closing [N m]")
+    contact_strain: float = param(180.0, 20.0, 1500.0, "object contact: strain change from the landed reference [counts]")
+    envelop_push: float = param(5.0, 0.0, 20.0, "F_t while enveloping [N]")
+    envelop_torque: float = param(1.8, 0.1, 1.8, "finger torque while enveloping [N m]")
+    strain_limit: float = param(1500.0, 50.0, 2000.0, "abort above this strain change [counts]")
+    force_limit: float = param(40.0, 1.0, 80.0, "abort above this tared wrist force [N]")
+    timeout_s: float = param(25.0, 0.5, 120.0, "give up after this long [s]")
+    feedforward: bool = param(True, doc="add the fingertips' own approach rate to the hand velocity, so the tips stay on the surface as the fingers curl (an addition to the paper)")
+
+
+def grasp(ctx: Context, raw: dict) -> Prim:
+    p = parse(GraspParams, raw)
+    state = yield Action()
+    return (yield from grasping(ctx, p, state))
+
+
+def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
+    robot = ctx.robot
+    ff = ForceFilter(ctx.dt)
+    sw = StrainWatch(p.contact_strain, p.strain_limit)
+    for _ in range(10):  # Algorithm 2, line 2: F_r
+        f = ff.update(state, robot.ft_rotation())
+        sw.record_ref(state, 10)
+        state = yield Action(xdot=np.zeros(6))
+    f_ref = f.copy()
+    hand = state.robot.hand
+    start = hand.inner.copy()
+    spread = hand.spread
+    n_wp = int(p.waypoints)
+    targets = [start + (p.final_inner - start) * (k + 1) / n_wp for k in range(n_wp)]
+    wp = 0
+    stopped = np.zeros(3, dtype=bool)
+    goal = targets[0].copy()
+    cmd = finger_cmd(goal, spread, p.finger_speed, p.finger_torque)
+    t0 = state.robot.t
+    max_force = 0.0
+    phase = "close"
+    f_t = p.f_attract
+    t_phase = t0
+    depth_prev = _tip_depth(robot)
+    while True:
+        try:
+            fw = ff.update(state, robot.ft_rotation())
+            d = sw.update(state)
+        except SensorFault as exc:
+            return Outcome(False, "grasp", f"sensor fault: {exc}", _m(sw, max_force, state))
+        h = state.robot.hand
+        zp = robot.palm_pose().rot[:, 2]
+        f_n = float(np.dot(fw - f_ref, zp))
+        max_force = max(max_force, float(np.linalg.norm(fw - f_ref)))
+        if np.max(sw.max_delta) > p.strain_limit:
+            return Outcome(False, "grasp", f"strain above limit ({p.strain_limit:g} counts)", _m(sw, max_force, state))
+        if max_force > p.force_limit:
+            return Outcome(False, "grasp", f"wrist force above limit ({p.force_limit:g} N)", _m(sw, max_force, state))
+        if state.robot.t - t0 > p.timeout_s:
+            return Outcome(False, "grasp", f"timeout after {p.timeout_s:g} s", _m(sw, max_force, state))
+        if phase == "close":
+            for i in range(3):
+                if stopped[i]:
+                    continue
+                if sw.contact[i] or h.status[i] == FingerStatus.STALLED or h.breakaway[i]:
+                    stopped[i] = True  # pinch: this finger is on the object
+                    goal[i] = h.inner[i] + (0.15 if p.mode == "pinch" else 0.0)
+                    cmd = finger_cmd(goal, spread, p.finger_speed, p.finger_torque)
+            moving = [i for i in range(3) if not stopped[i]]
+            if not moving:
+                if p.mode == "pinch":
+                    phase = "squeeze"
+                else:
+                    phase = "envelop"
+                    f_t = p.envelop_push
+                    goal = np.full(3, p.final_inner + 0.3)
+                    cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, p.envelop_torque)
+                t_phase = state.robot.t
+            elif all(h.status[i] in (FingerStatus.REACHED, FingerStatus.STALLED) for i in moving) and \
+                    all(abs(h.inner[i] - goal[i]) < 0.05 or h.status[i] == FingerStatus.STALLED for i in moving):
+                wp += 1  # Algorithm 2, line 8-9: every finger reached its waypoint
+                if wp >= n_wp:
+                    return Outcome(False, "grasp", "fingers closed without touching the object (missed it)",
+                                   _m(sw, max_force, state))
+                for i in moving:
+                    goal[i] = targets[wp][i]
+                cmd = finger_cmd(goal, spread, p.finger_speed, p.finger_torque)
+        elif phase in ("squeeze", "envelop"):
+            settled = all(s in (FingerStatus.REACHED, FingerStatus.STALLED) for s in h.status[:3])
+            if state.robot.t - t_phase > 0.4 and (settled or state.robot.t - t_phase > 3.0):
+                break
+        f_d = f_n - f_t
+        if abs(f_d) < p.deadband:
+            f_d = 0.0
+        v_n = float(np.clip(-p.k_fp * f_d, -p.max_speed, p.max_speed))
+        depth = _tip_depth(robot)
+        if p.feedforward and phase == "close":
+            v_n += float(np.clip((depth_prev - depth) / ctx.dt, -0.1, 0.1))
+        depth_prev = depth
+        ctx.record(t=state.robot.t, stage="grasp", strain=d, inner=h.inner, outer=h.outer,
+                   status=[int(s) for s in h.status[:3]], v_n=v_n, f_n=f_n, waypoint=wp)
+        state = yield Action(xdot=np.concatenate([v_n * zp, np.zeros(3)]), hand=cmd)
+        cmd = None
+    ctx.memory["grasp_inner"] = state.robot.hand.inner.copy()
+    return Outcome(True, "grasp", "", _m(sw, max_force, state))
+
+
+def _tip_depth(robot) -> float:  # noqa: ANN001
+    """Mean depth of the fingertips below the palm, along the palm normal [m]."""
+    pose = robot.palm_pose()
+    return float(np.mean((robot.fingertips() - pose.pos) @ pose.rot[:, 2]))
+
+
+def _m(sw: StrainWatch, max_force: float, state) -> dict:  # noqa: ANN001
+    return {"max_strain_delta": sw.max_delta.tolist(), "max_wrist_force_n": max_force,
+            "final_inner": state.robot.hand.inner.tolist()}

@@ -1,0 +1,81 @@
+"""Pre-shapes and the launch pose (paper section 5).
+
+The pre-shape depends weakly on the object: from the perceived bounding shape,
+elongated objects (pen, screwdriver, hammer, pipe, Maglite) get the cup-like
+pre-shape, with F1/F2 on one side of the long axis and F3 on the other; compact
+ones a tripod. The opening is chosen wide enough to cage the object despite
+the perception error. Works for any object spec: nothing is per object.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hal.hand import BH280_GEOMETRY, HandGeometry
+
+
+def fingertip_offset(inner: float, geom: HandGeometry = BH280_GEOMETRY) -> tuple[float, float]:
+    """(radial distance from the palm centre, depth below the palm) of a fingertip
+    [m] at inner angle `inner` with the distal at inner/3 (F3's geometry)."""
+    a2 = inner + geom.distal_offset + inner / 3
+    r = (geom.knuckle_radius + geom.knuckle_to_inner + geom.inner_length * math.cos(inner)
+         + geom.distal_length * math.cos(a2))
+    z = geom.inner_length * math.sin(inner) + geom.distal_length * math.sin(a2)
+    return r, z
+
+
+@dataclass(frozen=True)
+class Preshape:
+    inner: float  # inner-link angle of all fingers [rad]
+    spread: float  # [rad]
+    kind: str  # "cup" or "tripod"
+    tip_depth: float  # fingertips below the palm [m]
+    cage_radius: float  # fingertips' distance from the palm centre [m]
+
+
+def choose_preshape(extent: np.ndarray, position_margin: float = 0.03) -> Preshape:
+    """Pick the pre-shape from the perceived object's half-extents (object frame,
+    x = long axis in the rest pose)."""
+    hx, hy = float(extent[0]), float(extent[1])
+    elongated = hx > 1.8 * hy
+    if elongated:
+        kind, spread = "cup", 0.25
+        need = hy + position_margin + 0.012
+    else:
+        kind, spread = "tripod", math.radians(60)
+        need = max(hx, hy) + position_margin + 0.012
+    # close from wide open until the cage is just wide enough (narrower = tips nearer the object)
+    inner = 0.2
+    for cand in np.arange(1.2, 0.15, -0.02):
+        r, _ = fingertip_offset(float(cand))
+        if r >= need:
+            inner = float(cand)
+            break
+    r, z = fingertip_offset(inner)
+    return Preshape(inner=inner, spread=spread, kind=kind, tip_depth=z, cage_radius=r)
+
+
+def launch_pose(obj_pos: np.ndarray, obj_rot: np.ndarray, surface_point: np.ndarray,
+                normal: np.ndarray, pre: Preshape, hover: float,
+                current_x: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Palm pose centred above the object, fingertip plane parallel to the surface,
+    fingertips `hover` [m] above it; the fingers close across the object's long axis."""
+    n = normal / np.linalg.norm(normal)
+    axis = obj_rot[:, 0] - np.dot(obj_rot[:, 0], n) * n
+    if np.linalg.norm(axis) < 1e-6:
+        axis = np.cross(n, [0.0, 1.0, 0.0])
+    axis /= np.linalg.norm(axis)
+    z = -n
+    x = np.cross(n, axis)  # across the long axis
+    x /= np.linalg.norm(x)
+    if current_x is not None and np.dot(x, current_x) < 0:
+        x = -x
+    y = np.cross(z, x)
+    rot = np.column_stack([x, y, z])
+    # centre over the object, on the surface
+    foot = obj_pos - np.dot(obj_pos - surface_point, n) * n
+    pos = foot + n * (pre.tip_depth + hover)
+    return pos, rot

@@ -1,0 +1,95 @@
+"""pick_and_place = launch -> land -> grasp -> lift -> transport -> release."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from control.engine import Action, Context, Outcome
+from control.params import param, parse
+from control.primitives.common import Prim, finger_cmd, move_to_pose
+from control.primitives.grasping import GraspParams, grasping
+from control.primitives.landing import LandParams, landing
+from control.primitives.preshape import choose_preshape, launch_pose
+from control.primitives.release import ReleaseParams, releasing
+from control.primitives.transport import LiftParams, TransportParams, lifting, transporting
+
+
+@dataclass(frozen=True)
+class LaunchParams:
+    hover: float = param(0.03, 0.005, 0.2, "fingertips above the perceived surface at launch [m]")
+    speed: float = param(0.12, 0.01, 0.5, "approach speed [m/s]")
+    com_bias: float = param(0.5, 0.0, 1.0, "centre the hand this far from the object origin toward its centre of mass")
+    position_margin: float = param(0.03, 0.0, 0.1, "perception error the pre-shape must cage [m]")
+
+
+def _need_perception(ctx: Context) -> None:
+    if ctx.perception is None:
+        from control.params import ParamError
+
+        raise ParamError("perceived: no perceived object pose in the request and none from the "
+                         "perception topic (run sim/reset, or pass {\"perceived\": {\"pos\", \"quat\"}})")
+
+
+def launch(ctx: Context, raw: dict) -> Prim:
+    p = parse(LaunchParams, raw)
+    _need_perception(ctx)
+    state = yield Action()
+    return (yield from launching(ctx, p, state))
+
+
+def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
+    per = ctx.perception
+    assert per is not None
+    pre = choose_preshape(per["extent"], p.position_margin)
+    centre = per["pos"] + per["rot"] @ (p.com_bias * per["com"])
+    pos, rot = launch_pose(centre, per["rot"], per["surface_point"], per["surface_normal"], pre,
+                           p.hover, current_x=ctx.robot.palm_pose().rot[:, 0])
+    hand = finger_cmd((pre.inner,) * 3, pre.spread, 1.5, 1.0)
+    # up and over first, then down to the hover pose, so the fingers do not sweep the object
+    above = pos + per["surface_normal"] * 0.08
+    ok = yield from move_to_pose(ctx, above, rot, speed=p.speed, hand=hand, first=state, tol=0.01)
+    if ok:
+        ok = yield from move_to_pose(ctx, pos, rot, speed=p.speed / 2, ang_tol=0.01)
+    ctx.memory["preshape"] = pre
+    if not ok:
+        return Outcome(False, "launch", "could not reach the launch pose", {})
+    return Outcome(True, "launch", "", {"preshape": pre.kind, "preshape_inner": pre.inner})
+
+
+@dataclass(frozen=True)
+class PickPlaceParams:
+    grasp_mode: str = param("envelop", choices=("pinch", "envelop"), doc="grasp used")
+    destination: tuple = param((0.0, 0.0, 0.0), -2.0, 2.0, "palm position to carry to; all zero = offset", size=3)
+    offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "carry by this when destination is zero [m]", size=3)
+    lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")
+
+
+def pick_and_place(ctx: Context, raw: dict) -> Prim:
+    p = parse(PickPlaceParams, raw)
+    _need_perception(ctx)
+    state = yield Action()
+    metrics: dict = {"stages": {}}
+    stages = [
+        ("launch", lambda s: launching(ctx, LaunchParams(), s)),
+        ("land", lambda s: landing(ctx, LandParams(), s)),
+        ("grasp", lambda s: grasping(ctx, GraspParams(mode=p.grasp_mode), s)),
+        ("lift", lambda s: lifting(ctx, LiftParams(height=p.lift_height), s)),
+        ("transport", lambda s: transporting(ctx, TransportParams(destination=p.destination, offset=p.offset), s)),
+        ("release", lambda s: releasing(ctx, ReleaseParams(), s)),
+    ]
+    for name, fn in stages:
+        out = yield from fn(state)
+        metrics["stages"][name] = {"success": out.success, "reason": out.reason, **out.metrics}
+        for k, v in out.metrics.items():
+            if k == "max_strain_delta":
+                metrics[k] = list(np.maximum(metrics.get(k, [0, 0, 0]), v))
+            elif k == "max_wrist_force_n":
+                metrics[k] = max(metrics.get(k, 0.0), v)
+            else:
+                metrics[k] = v
+        if not out.success:
+            return Outcome(False, name, out.reason, metrics)
+        state = yield Action(xdot=np.zeros(6))
+    return Outcome(True, "done", "", metrics)

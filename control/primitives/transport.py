@@ -1,0 +1,95 @@
+"""Lift and transport (paper section 4, step 3): away from the surface along its
+normal, then across to the destination at the same height, squeezing."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from control.engine import Action, Context, Outcome
+from control.params import param, parse
+from control.primitives.common import ForceFilter, Prim, finger_cmd, move_to_pose
+from control.primitives.landing import _surface_normal
+
+G = 9.81
+
+
+@dataclass(frozen=True)
+class LiftParams:
+    height: float = param(0.12, 0.01, 0.4, "lift height along the surface normal [m]")
+    speed: float = param(0.06, 0.005, 0.3, "lift speed [m/s]")
+    hold_torque: float = param(1.5, 0.1, 1.8, "finger torque while holding [N m]")
+    min_payload_fraction: float = param(0.4, 0.0, 1.0, "held if the wrist feels this fraction of the expected weight")
+
+
+@dataclass(frozen=True)
+class TransportParams:
+    destination: tuple = param((0.0, 0.0, 0.0), -2.0, 2.0, "palm position to carry to [m, base frame]; all zero = offset from here", size=3)
+    offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "used when destination is all zero: move by this [m]", size=3)
+    speed: float = param(0.10, 0.01, 0.5, "transport speed [m/s]")
+    hold_torque: float = param(1.5, 0.1, 1.8, "finger torque while holding [N m]")
+
+
+def squeeze(state, torque: float):  # noqa: ANN001, ANN201
+    h = state.robot.hand
+    return finger_cmd(np.minimum(h.inner + 0.25, 2.4), h.spread, 0.5, torque)
+
+
+def lift(ctx: Context, raw: dict) -> Prim:
+    p = parse(LiftParams, raw)
+    state = yield Action()
+    return (yield from lifting(ctx, p, state))
+
+
+def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
+    robot = ctx.robot
+    n = _surface_normal(ctx)
+    pose = robot.palm_pose()
+    start = pose.pos.copy()
+    target = start + n * p.height
+    ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque),
+                                 timeout_s=p.height / p.speed * 3 + 2, first=state)
+    ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
+    for _ in range(60):  # 120 ms to read the payload through the filter
+        state = yield Action(xdot=np.zeros(6))
+        fw = ff.update(state, robot.ft_rotation())
+    lifted = float(np.dot(robot.palm_pose().pos - start, n))
+    metrics = {"lift_height_m": lifted}
+    f_free = ctx.memory.get("f_free")
+    if f_free is not None:
+        payload = float(np.dot(fw - f_free, np.array([0, 0, 1.0])))  # the arm holds it up
+        metrics["payload_n"] = payload
+        expected = _expected_weight(ctx)
+        if expected is not None and payload < p.min_payload_fraction * expected:
+            return Outcome(False, "lift", f"object not held: wrist feels {payload:.2f} N of "
+                           f"{expected:.2f} N expected", metrics)
+    if not ok:
+        return Outcome(False, "lift", "did not reach the lift height", metrics)
+    return Outcome(True, "lift", "", metrics)
+
+
+def _expected_weight(ctx: Context) -> float | None:
+    spec = (ctx.perception or {}).get("mass")
+    return None if spec is None else float(spec) * G
+
+
+def transport(ctx: Context, raw: dict) -> Prim:
+    p = parse(TransportParams, raw)
+    state = yield Action()
+    return (yield from transporting(ctx, p, state))
+
+
+def transporting(ctx: Context, p: TransportParams, state) -> Prim:  # noqa: ANN001
+    pose = ctx.robot.palm_pose()
+    dest = np.array(p.destination)
+    if not np.any(dest):
+        dest = pose.pos + np.array(p.offset)
+    ctx.memory["destination"] = dest.copy()
+    ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque),
+                                 timeout_s=np.linalg.norm(dest - pose.pos) / p.speed * 3 + 2, first=state)
+    err = float(np.linalg.norm(ctx.robot.palm_pose().pos - dest))
+    if not ok:
+        return Outcome(False, "transport", f"did not reach the destination ({err:.3f} m off)",
+                       {"transport_error_m": err})
+    return Outcome(True, "transport", "", {"transport_error_m": err})

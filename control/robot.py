@@ -1,0 +1,89 @@
+"""The controller's own model of the robot: arm and hand only, no world.
+
+Built from the same description as the simulated robot, it would serve the
+real WAM unchanged: it knows the kinematics (DH), the dynamics (Barrett's mass
+properties) and the hand's geometry, and is set from measured joint angles.
+Frames are the robot base frame (DH frame 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from hal.hand import HandState
+from robot_model.mjcf import FINGERS, robot_mjcf
+
+
+@dataclass
+class HandPose:
+    pos: np.ndarray  # palm centre [m], base frame
+    rot: np.ndarray  # 3x3, columns = palm x, y, z (z out of the palm)
+
+
+class RobotModel:
+    """Kinematics and dynamics of the arm + hand at the measured configuration."""
+
+    def __init__(self) -> None:
+        self.model = mujoco.MjModel.from_xml_string(robot_mjcf())
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.arm_q = np.array([m.jnt_qposadr[m.joint(f"wam/j{i}").id] for i in range(1, 8)])
+        self.arm_v = np.array([m.jnt_dofadr[m.joint(f"wam/j{i}").id] for i in range(1, 8)])
+        self.inner_q = np.array([m.jnt_qposadr[m.joint(f"hand/{f}/inner").id] for f in FINGERS])
+        self.distal_q = np.array([m.jnt_qposadr[m.joint(f"hand/{f}/distal").id] for f in FINGERS])
+        self.spread_q = np.array([m.jnt_qposadr[m.joint(f"hand/{f}/spread").id] for f in ("F1", "F2")])
+        self.palm = m.site("hand/palm").id
+        self.ft_site = m.site("wam/ft").id
+        self.tips = np.array([m.site(f"hand/{f}/tip").id for f in FINGERS])
+        self._jp = np.zeros((3, m.nv))
+        self._jr = np.zeros((3, m.nv))
+        self._M = np.zeros((m.nv, m.nv))
+
+    def update(self, q: np.ndarray, dq: np.ndarray, hand: HandState | None = None) -> None:
+        """Set the measured configuration and compute kinematics and dynamics."""
+        d = self.data
+        d.qpos[self.arm_q] = q
+        d.qvel[:] = 0
+        d.qvel[self.arm_v] = dq
+        if hand is not None:
+            d.qpos[self.inner_q] = hand.inner
+            d.qpos[self.distal_q] = hand.outer
+            d.qpos[self.spread_q] = hand.spread
+        mujoco.mj_forward(self.model, d)
+
+    # ----- kinematics (after update)
+    def palm_pose(self) -> HandPose:
+        return HandPose(self.data.site_xpos[self.palm].copy(),
+                        self.data.site_xmat[self.palm].reshape(3, 3).copy())
+
+    def ft_rotation(self) -> np.ndarray:
+        return self.data.site_xmat[self.ft_site].reshape(3, 3).copy()
+
+    def fingertips(self) -> np.ndarray:
+        """Fingertip positions [3x3], base frame (rows F1, F2, F3)."""
+        return self.data.site_xpos[self.tips].copy()
+
+    def jacobian(self, point: np.ndarray | None = None) -> np.ndarray:
+        """6x7 geometric Jacobian (linear; angular) of the hand at `point` [m, base
+        frame] (default the palm centre), w.r.t. the arm joints."""
+        p = self.data.site_xpos[self.palm] if point is None else point
+        body = self.model.site_bodyid[self.palm]
+        mujoco.mj_jac(self.model, self.data, self._jp, self._jr, p, body)
+        return np.vstack([self._jp[:, self.arm_v], self._jr[:, self.arm_v]])
+
+    # ----- dynamics (after update)
+    def mass_matrix(self) -> np.ndarray:
+        mujoco.mj_fullM(self.model, self._M, self.data.qM) if hasattr(self.data, "qM") else \
+            mujoco.mj_fullM(self.model, self.data, self._M)
+        return self._M[np.ix_(self.arm_v, self.arm_v)].copy()
+
+    def bias(self) -> np.ndarray:
+        """C(q, dq) + g(q) for the arm joints [N m] (hand included as a load)."""
+        return self.data.qfrc_bias[self.arm_v].copy()
+
+    def gravity(self, q: np.ndarray, hand: HandState | None = None) -> np.ndarray:
+        self.update(q, np.zeros(7), hand)
+        return self.bias()

@@ -1,0 +1,1 @@
+"""Real-hardware drivers behind the HAL (``hal.driver.DRIVERS`` names them lazily)."""

@@ -1,0 +1,16 @@
+"""The Barrett WAM 7-DOF + BH8-280 hand + wrist F/T driver, over a CAN bus.
+
+Layout (raw units never leave `conversions` and `protocol`):
+
+- `can_bus`: the `CanBus` abstraction and its SocketCAN implementation.
+- `protocol`: libbarrett's CAN framing: node/group ids, property ids, payloads.
+- `conversions`: raw puck units <-> SI (encoders, torques, F/T, strain).
+- `pucks`: request/reply over the bus, waking pucks.
+- `safety`: the safety module's modes and which moves software may make.
+- `arm`, `hand`, `sensors`: the HAL devices.
+- `driver`: `BarrettDriver`, the lifecycle and the bus cycle.
+"""
+
+from drivers.barrett.driver import BarrettDriver
+
+__all__ = ["BarrettDriver"]

@@ -1,0 +1,430 @@
+"""The MuJoCo-backed driver: the HAL devices of the simulated WAM + BH-280.
+
+Like Drake's hardware station, it gives a controller only what the real robot
+gives (joint states, hand state, raw strain counts, the wrist F/T with the
+hand's weight in it). The world (object pose, contacts) stays in here; the
+sim-only `reset_trial` hands out a *perceived* object pose with the error of a
+real perception system, and the true pose only for scoring.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from hal.arm import WAM7_KD, WAM7_KP, WAM7_LIMITS
+from hal.driver import Driver
+from hal.errors import ConfigurationError
+from hal.strain import RAW_MAX, RAW_MIN, RAW_UNLOADED
+from robot_model.description import BASE_HEIGHT
+from robot_model.mjcf import FINGERS, INNER_KP
+from sim_driver.devices import SimArm, SimForceTorque, SimHand, SimStrain
+from sim_driver.hand_model import HandModel
+from sim_driver.objects import ObjectSpec, get_object
+from sim_driver.scene import OBJECT_BODY, PAYLOAD_WELD, TableConfig, check_obstacles, scene_mjcf
+
+#: Hand above the middle of the table, palm down, 0.25 m above its top [rad].
+READY_Q = np.array([0.0, 0.7481, 0.0, 2.052, 0.0, 0.3415, 0.0])
+#: Fingers in a loose cup, spread for a tripod.
+READY_HAND = (0.7, 0.7, 0.7, math.radians(60))
+ROBOT_BASE = (0.0, 0.0, BASE_HEIGHT)
+
+#: Strain gauge scale: the rated +-1 N m over the 12-bit range; each finger's
+#: gauge differs a little, as real ones do (calibration is per finger).
+STRAIN_COUNTS_PER_NM = (1900.0, 1750.0, 2050.0)
+STRAIN_NONLINEARITY = 0.08  # relative gain change per N m
+
+
+@dataclass
+class Sensed:
+    q: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    dq: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    tau: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    inner: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    outer: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    spread: float = 0.0
+    strain: np.ndarray = field(default_factory=lambda: np.full(3, RAW_UNLOADED))
+    ft: np.ndarray = field(default_factory=lambda: np.zeros(6))
+
+
+@dataclass(frozen=True)
+class PerceptionError:
+    """Ranges of the perception error drawn at each reset (magnitudes, uniform)."""
+
+    position_m: tuple[float, float] = (0.01, 0.02)
+    orientation_deg: tuple[float, float] = (5.0, 10.0)
+    surface_height_m: tuple[float, float] = (0.0, 0.0)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> PerceptionError:
+        if d is None:
+            return cls()
+        if not isinstance(d, dict):
+            raise ValueError("perception_error: expected a map")
+        allowed = {"position_m", "orientation_deg", "surface_height_m"}
+        unknown = set(d) - allowed
+        if unknown:
+            raise ValueError(f"perception_error: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
+        out = {}
+        limits = {"position_m": 0.1, "orientation_deg": 45.0, "surface_height_m": 0.05}
+        for k, v in d.items():
+            if (not isinstance(v, (list, tuple)) or len(v) != 2
+                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                               and math.isfinite(x) for x in v)):
+                raise ValueError(f"perception_error.{k}: expected [lo, hi], two finite numbers")
+            lo, hi = float(v[0]), float(v[1])
+            if not 0 <= lo <= hi <= limits[k]:
+                raise ValueError(f"perception_error.{k}: need 0 <= lo <= hi <= {limits[k]}, got {v}")
+            out[k] = (lo, hi)
+        return cls(**out)
+
+
+class SimDriver(Driver):
+    """MuJoCo simulation of the WAM 7-DOF, BH8-280, strain gauges and wrist F/T.
+
+    Args:
+        timestep: physics step [s].
+        control_period: one `cycle()` [s]; a multiple of `timestep`.
+        seed: seeds the sensor noise (and `reset_trial` draws).
+        object: library name or object spec placed on the table, or None.
+        table: table config (a dict of `TableConfig` fields, or one).
+        strain_noise: standard deviation of the strain noise [counts].
+        ft_noise: standard deviations of force [N] and torque [N m] noise.
+        obstacles: static world geoms for tests, e.g. ``[{"type": "box",
+            "size": [hx, hy, hz], "pos": [x, y, z]}]`` (world frame, optional ``quat``).
+    """
+
+    name = "sim"
+
+    def __init__(
+        self,
+        *,
+        timestep: float = 0.001,
+        control_period: float = 0.002,
+        seed: int = 0,
+        object: str | dict[str, Any] | ObjectSpec | None = None,  # noqa: A002
+        table: dict[str, Any] | TableConfig | None = None,
+        strain_noise: float = 2.0,
+        ft_noise: tuple[float, float] = (0.08, 0.004),
+        obstacles: list[dict[str, Any]] | None = None,
+    ) -> None:
+        super().__init__()
+        for name, v in (("timestep", timestep), ("control_period", control_period)):
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ConfigurationError(f"sim driver: {name} must be a positive number of seconds, got {v!r}")
+        if not 0.0002 <= timestep <= 0.005:
+            raise ConfigurationError(f"sim driver: timestep {timestep} s outside 0.0002..0.005 s")
+        n = control_period / timestep
+        if abs(n - round(n)) > 1e-6 or round(n) < 1:
+            raise ConfigurationError(
+                f"sim driver: control_period {control_period} s must be a whole multiple of timestep {timestep} s"
+            )
+        self.timestep = float(timestep)
+        self.control_period = float(control_period)
+        self.substeps = int(round(n))
+        self.seed = int(seed)
+        try:
+            self.object_spec = get_object(object) if object is not None else None
+            self.table = table if isinstance(table, TableConfig) else TableConfig(**(table or {}))
+            self.obstacles = check_obstacles(obstacles)
+        except (ValueError, TypeError) as exc:
+            raise ConfigurationError(f"sim driver: {exc}") from None
+        self.strain_noise = float(strain_noise)
+        self.ft_noise = (float(ft_noise[0]), float(ft_noise[1]))
+        self.sensed = Sensed()
+        self.hand_model = HandModel()
+        self.clamped = 0
+        self.faults: dict[str, Any] = {}
+        self.rng = np.random.default_rng(self.seed)
+        self.trial: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------ lifecycle
+
+    def _on_configure(self) -> None:
+        self._build()
+        self.arm = SimArm(self, WAM7_LIMITS)
+        self.hand = SimHand(self)
+        self.ft = SimForceTorque(self)
+        self.strain = SimStrain(self)
+        self._reset_robot()
+
+    def _build(self) -> None:
+        xml = scene_mjcf(self.object_spec, self.table, self.timestep, robot_base=ROBOT_BASE,
+                         obstacles=self.obstacles)
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._arm_qadr = np.array([m.jnt_qposadr[m.joint(f"wam/j{i}").id] for i in range(1, 8)])
+        self._arm_vadr = np.array([m.jnt_dofadr[m.joint(f"wam/j{i}").id] for i in range(1, 8)])
+        self._inner_q = np.array([m.jnt_qposadr[m.joint(f"hand/{f}/inner").id] for f in FINGERS])
+        self._distal_q = np.array([m.jnt_qposadr[m.joint(f"hand/{f}/distal").id] for f in FINGERS])
+        self._spread_q = np.array([m.jnt_qposadr[m.joint(f"hand/{f}/spread").id] for f in ("F1", "F2")])
+        self._arm_act = np.array([m.actuator(f"wam/m{i}").id for i in range(1, 8)])
+        self._inner_act = np.array([m.actuator(f"hand/{f}/inner").id for f in FINGERS])
+        self._distal_act = np.array([m.actuator(f"hand/{f}/distal").id for f in FINGERS])
+        self._spread_act = m.actuator("hand/spread").id
+        self._strain_adr = [m.sensor_adr[m.sensor(f"hand/{f}/strain").id] for f in FINGERS]
+        self._ft_adr = (m.sensor_adr[m.sensor("ft/force").id], m.sensor_adr[m.sensor("ft/torque").id])
+        self._obj_qadr = (m.jnt_qposadr[m.joint(f"{OBJECT_BODY}/free").id]
+                          if self.object_spec is not None else None)
+        self._obj_vadr = (m.jnt_dofadr[m.joint(f"{OBJECT_BODY}/free").id]
+                          if self.object_spec is not None else None)
+        self._hold_q = READY_Q.copy()
+
+    def _reset_robot(self, q: np.ndarray = READY_Q, hand: tuple[float, ...] = READY_HAND) -> None:
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[self._arm_qadr] = q
+        d.qpos[self._inner_q] = hand[:3]
+        d.qpos[self._distal_q] = np.array(hand[:3]) / 3
+        d.qpos[self._spread_q] = hand[3]
+        d.ctrl[self._inner_act] = hand[:3]
+        d.ctrl[self._distal_act] = np.array(hand[:3]) / 3
+        d.ctrl[self._spread_act] = hand[3]
+        self._hold_q = np.array(q, dtype=float)
+        self.hand_model.reset(np.array(hand[:3]), hand[3])
+        self.arm_tau_applied = np.zeros(7)
+        mujoco.mj_forward(self.model, d)
+        self.ft.history.clear()
+        self._sense()
+
+    def _on_activate(self) -> None:
+        # a fresh activation starts from the measured state: never replay a stale command
+        self.arm.tau_cmd = self._brake_torque()
+        s = self.sensed
+        self.hand_model.reset(s.inner, s.spread)
+
+    def _on_deactivate(self) -> None:
+        self._hold_q = self.sensed.q.copy()
+        s = self.sensed
+        self.hand_model.reset(s.inner, s.spread)
+
+    def _on_shutdown(self) -> None:
+        pass
+
+    # ------------------------------------------------------------- the loop
+
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def _brake_torque(self) -> np.ndarray:
+        """What the sim does when no one commands the arm: hold the latched posture
+        under gravity compensation (the real WAM's brakes-and-PD idle)."""
+        d = self.data
+        q, dq = d.qpos[self._arm_qadr], d.qvel[self._arm_vadr]
+        tau = d.qfrc_bias[self._arm_vadr] + WAM7_KP * (self._hold_q - q) - WAM7_KD * dq
+        return np.clip(tau, -WAM7_LIMITS.torque, WAM7_LIMITS.torque)
+
+    def cycle(self) -> None:
+        d, m = self.data, self.model
+        from hal.driver import Lifecycle
+
+        active = self.lifecycle is Lifecycle.ACTIVE
+        inner = d.qpos[self._inner_q]
+        distal = d.qpos[self._distal_q]
+        spread = float(d.qpos[self._spread_q[0]])
+        inner_force = np.abs(d.actuator_force[self._inner_act])
+        it, dt_, st, tlim = self.hand_model.tick(
+            self.control_period, inner, distal, spread, inner_force, INNER_KP
+        )
+        stuck = self.faults.get("finger_stuck")
+        if stuck is not None:  # fault injection: a finger jammed where it is
+            it[stuck], dt_[stuck] = inner[stuck], distal[stuck]
+        d.ctrl[self._inner_act] = it
+        d.ctrl[self._distal_act] = dt_
+        d.ctrl[self._spread_act] = st
+        m.actuator_forcerange[self._inner_act, 0] = -tlim[:3]
+        m.actuator_forcerange[self._inner_act, 1] = tlim[:3]
+        for _ in range(self.substeps):
+            tau = self.arm.tau_cmd if active else self._brake_torque()
+            d.ctrl[self._arm_act] = tau
+            mujoco.mj_step(m, d)
+        self.arm_tau_applied = np.array(d.ctrl[self._arm_act])
+        self._sense()
+
+    def _sense(self) -> None:
+        d, s, rng = self.data, self.sensed, self.rng
+        s.q = d.qpos[self._arm_qadr].copy()
+        s.dq = d.qvel[self._arm_vadr].copy()
+        s.tau = d.actuator_force[self._arm_act].copy()
+        s.inner = d.qpos[self._inner_q].copy()
+        s.outer = d.qpos[self._distal_q].copy()
+        s.spread = float(d.qpos[self._spread_q[0]])
+        # strain: torque through each distal joint (its axis is -y of the site)
+        strain = np.empty(3)
+        for i, adr in enumerate(self._strain_adr):
+            tau = -d.sensordata[adr + 1]
+            gain = STRAIN_COUNTS_PER_NM[i] * (1 + STRAIN_NONLINEARITY * abs(tau))
+            strain[i] = RAW_UNLOADED + gain * tau + rng.normal(0.0, self.strain_noise)
+        fa, ta = self._ft_adr
+        ft = np.concatenate([d.sensordata[fa:fa + 3], d.sensordata[ta:ta + 3]])
+        ft[:3] += rng.normal(0.0, self.ft_noise[0], 3)
+        ft[3:] += rng.normal(0.0, self.ft_noise[1], 3)
+        # the puck's wire format: 1/256 N and 1/4096 N m, signed 16 bit
+        ft[:3] = np.clip(np.round(ft[:3] * 256) / 256, -128, 127.996)
+        ft[3:] = np.clip(np.round(ft[3:] * 4096) / 4096, -8, 7.9998)
+        self._apply_sensor_faults(strain, ft)
+        s.strain = np.clip(np.round(strain), RAW_MIN, RAW_MAX)
+        s.ft = ft
+        self.ft.history.append(ft.copy())
+
+    def _apply_sensor_faults(self, strain: np.ndarray, ft: np.ndarray) -> None:
+        f = self.faults
+        if not f:
+            return
+        if "strain_saturated" in f:
+            strain[f["strain_saturated"]] = RAW_MAX
+        if "strain_frozen" in f:
+            strain[:] = self.sensed.strain
+        if "ft_frozen" in f:
+            ft[:] = self.sensed.ft
+        if "ft_nan" in f:
+            ft[:] = np.nan
+
+    def inject_fault(self, name: str, value: Any = True) -> None:
+        """Fault injection for reliability tests: strain_saturated (finger index),
+        strain_frozen, ft_frozen, ft_nan, finger_stuck (finger index); None clears."""
+        allowed = {"strain_saturated", "strain_frozen", "ft_frozen", "ft_nan", "finger_stuck"}
+        if name not in allowed:
+            raise ValueError(f"fault: unknown {name!r}; allowed: {sorted(allowed)}")
+        if value is None:
+            self.faults.pop(name, None)
+        else:
+            self.faults[name] = value
+
+    # --------------------------------------------------------- trials (sim only)
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """True object pose (position, quaternion wxyz) in the robot base frame. For scoring only."""
+        if self._obj_qadr is None:
+            raise ConfigurationError("sim driver: no object in the scene")
+        qa = self._obj_qadr
+        return self.data.qpos[qa:qa + 3] - np.array(ROBOT_BASE), self.data.qpos[qa + 3:qa + 7].copy()
+
+    def attach_object_to_hand(self, gap: float = 0.02) -> None:
+        """Sim only: put the object just below the palm (its top `gap` [m] from the
+        palm surface, its z axis against the approach direction, as if lying on a
+        table under the hand) and weld it to ``hand/base`` there."""
+        if self._obj_qadr is None:
+            raise ConfigurationError("sim driver: no object in the scene")
+        m, d = self.model, self.data
+        palm = m.site("hand/palm").id
+        rp = d.site_xmat[palm].reshape(3, 3)
+        r_obj = rp @ np.diag([1.0, -1.0, -1.0])  # turned about the palm's x: object z = -approach
+        top = float(self.object_spec.bounding_box()[1][2])
+        p_obj = d.site_xpos[palm] + rp[:, 2] * (gap + top)
+        q_obj = np.zeros(4)
+        mujoco.mju_mat2Quat(q_obj, r_obj.reshape(-1))
+        qa, va = self._obj_qadr, self._obj_vadr
+        d.qpos[qa:qa + 3] = p_obj
+        d.qpos[qa + 3:qa + 7] = q_obj
+        d.qvel[va:va + 6] = 0
+        mujoco.mj_forward(m, d)
+        hb = m.body("hand/base").id
+        ob = m.body(OBJECT_BODY).id
+        r1 = d.xmat[hb].reshape(3, 3)
+        q1inv, qrel = np.zeros(4), np.zeros(4)
+        mujoco.mju_negQuat(q1inv, d.xquat[hb])
+        mujoco.mju_mulQuat(qrel, q1inv, d.xquat[ob])
+        eq = m.equality(PAYLOAD_WELD).id
+        m.eq_data[eq, 0:3] = 0.0  # anchor: the object's origin
+        m.eq_data[eq, 3:6] = r1.T @ (d.xpos[ob] - d.xpos[hb])
+        m.eq_data[eq, 6:10] = qrel
+        d.eq_active[eq] = 1
+        mujoco.mj_forward(m, d)
+
+    def detach_object(self) -> None:
+        """Sim only: release the object welded by `attach_object_to_hand`."""
+        if self._obj_qadr is not None:
+            self.data.eq_active[self.model.equality(PAYLOAD_WELD).id] = 0
+
+    def reset_trial(
+        self,
+        object: str | dict[str, Any] | ObjectSpec | None = None,  # noqa: A002
+        seed: int = 0,
+        perception_error: dict[str, Any] | PerceptionError | None = None,
+        position: tuple[float, float] | None = None,
+        yaw: float | None = None,
+        region: tuple[tuple[float, float], tuple[float, float]] = ((0.50, 0.68), (-0.15, 0.15)),
+        settle_s: float = 0.6,
+    ) -> dict[str, Any]:
+        """Set up a trial: robot at READY, the object at a random pose on the table.
+
+        Returns the true and the perceived object pose in the robot base frame
+        (frame 0), and the perceived support surface.
+        """
+        err = perception_error if isinstance(perception_error, PerceptionError) else \
+            PerceptionError.from_dict(perception_error)
+        spec = get_object(object) if object is not None else self.object_spec
+        if spec is None:
+            raise ValueError("object: none given and none in the scene")
+        rng = np.random.default_rng(seed)
+        if spec != self.object_spec:
+            self.object_spec = spec
+            self._build()
+        self.rng = np.random.default_rng(seed + 1_000_003)
+        self._reset_robot()
+        self.ft.offset = np.zeros(6)
+        (x0, x1), (y0, y1) = region
+        x, y = position if position is not None else (rng.uniform(x0, x1), rng.uniform(y0, y1))
+        th = yaw if yaw is not None else rng.uniform(-math.pi / 2, math.pi / 2)
+        quat = np.array([math.cos(th / 2), 0.0, 0.0, math.sin(th / 2)])
+        tilt = self.table.rotation()
+        tq = np.zeros(4)
+        mujoco.mju_mat2Quat(tq, tilt.reshape(-1))
+        full = np.zeros(4)
+        mujoco.mju_mulQuat(full, tq, quat)
+        z = self.table.height_at(x, y) - spec.lowest_point_z(full) + 0.002
+        qa, va = self._obj_qadr, self._obj_vadr
+        self.data.qpos[qa:qa + 3] = (x, y, z)
+        self.data.qpos[qa + 3:qa + 7] = full
+        self.data.qvel[va:va + 6] = 0
+        mujoco.mj_forward(self.model, self.data)
+        for _ in range(int(settle_s / self.control_period)):
+            self._settle_cycle()
+        self.data.time = 0.0
+        true_p, true_q = self.object_pose()
+        perceived_p, perceived_q = _perturb(rng, true_p, true_q, err)
+        # the perceived surface: under the perceived object, normal = its up axis
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, perceived_q)
+        normal = rot.reshape(3, 3)[:, 2]
+        dz = rng.uniform(*err.surface_height_m) * rng.choice([-1.0, 1.0])
+        surface_point = perceived_p + np.array([0, 0, spec.lowest_point_z(perceived_q) + dz])
+        self.trial = {
+            "object": spec.name,
+            "spec": spec.to_dict(),
+            "seed": seed,
+            "true": {"pos": true_p.tolist(), "quat": true_q.tolist()},
+            "perceived": {"pos": perceived_p.tolist(), "quat": perceived_q.tolist()},
+            "surface": {"point": surface_point.tolist(), "normal": normal.tolist()},
+            "frame": "robot base (DH frame 0)",
+        }
+        return self.trial
+
+    def _settle_cycle(self) -> None:
+        for _ in range(self.substeps):
+            self.data.ctrl[self._arm_act] = self._brake_torque()
+            mujoco.mj_step(self.model, self.data)
+        self._sense()
+
+
+def _perturb(rng: np.random.Generator, p: np.ndarray, q: np.ndarray,
+             err: PerceptionError) -> tuple[np.ndarray, np.ndarray]:
+    """A perceived pose: position off by a horizontal error of magnitude in
+    `position_m`, orientation off by a rotation of angle in `orientation_deg`
+    about a random axis."""
+    mag = rng.uniform(*err.position_m)
+    ang = rng.uniform(0, 2 * math.pi)
+    pp = p + mag * np.array([math.cos(ang), math.sin(ang), 0.0])
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    theta = math.radians(rng.uniform(*err.orientation_deg))
+    dq = np.array([math.cos(theta / 2), *(math.sin(theta / 2) * axis)])
+    qq = np.zeros(4)
+    mujoco.mju_mulQuat(qq, dq, q)
+    return pp, qq
