@@ -76,7 +76,8 @@ class OperationalSpaceController:
         """Eq. 1: joint velocities tracking the screw `xdot` = (v [m/s], w [rad/s]) at `point`."""
         J = self.robot.jacobian(point)
         Jp = damped_pinv(J, self.gains.damping)
-        null = np.eye(7) - Jp @ J
+        # the exact projector, so the utility term never moves the hand
+        null = np.eye(7) - np.linalg.pinv(J, rcond=1e-6) @ J
         dq = Jp @ xdot + self.gains.null_gain * null @ self.utility_gradient(q)
         # keep the direction, scale the whole vector under the working speeds
         scale = np.max(np.abs(dq) / self.gains.max_joint_speed)

@@ -117,7 +117,8 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
     """Servo the palm to (pos_d, rot_d) with a saturated P law on the velocity screw."""
     state = first if first is not None else (yield Action(hand=hand))
     t0 = state.robot.t
-    k = 2.0
+    k, ki = 2.0, 1.5
+    integral = np.zeros(6)
     while True:
         pose = ctx.robot.palm_pose()
         e = pose_error(pose.pos, pose.rot, pos_d, rot_d)
@@ -125,8 +126,10 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
             return True
         if state.robot.t - t0 > timeout_s:
             return False
-        v = k * e[:3]
-        w = k * e[3:]
+        # the integral takes up what the velocity loop leaves (e.g. a payload's weight)
+        integral = np.clip(integral + e * ctx.dt, -0.02, 0.02)
+        v = k * e[:3] + ki * integral[:3]
+        w = k * e[3:] + ki * integral[3:]
         nv, nw = np.linalg.norm(v), np.linalg.norm(w)
         if nv > speed:
             v *= speed / nv

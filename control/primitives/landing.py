@@ -58,7 +58,7 @@ def landing(ctx: Context, p: LandParams, state) -> Prim:  # noqa: ANN001
             break
         state = yield Action(xdot=np.zeros(6))
     f_ref = f.copy()
-    ctx.memory["f_free"] = f_ref.copy()
+    ctx.memory.setdefault("f_free", f_ref.copy())
     start = robot.palm_pose().pos.copy()
     t0 = state.robot.t
     max_force = 0.0

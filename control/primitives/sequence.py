@@ -8,7 +8,7 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
-from control.primitives.common import Prim, finger_cmd, move_to_pose
+from control.primitives.common import ForceFilter, Prim, finger_cmd, hold_for, move_to_pose
 from control.primitives.grasping import GraspParams, grasping
 from control.primitives.landing import LandParams, landing
 from control.primitives.preshape import choose_preshape, launch_pose
@@ -53,6 +53,14 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
     if ok:
         ok = yield from move_to_pose(ctx, pos, rot, speed=p.speed / 2, ang_tol=0.01)
     ctx.memory["preshape"] = pre
+    if ok:  # hold still, then take the free-hand wrist force as the payload reference
+        ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
+        state = yield from hold_for(0.3)
+        acc = []
+        for _ in range(50):
+            acc.append(ff.update(state, ctx.robot.ft_rotation()))
+            state = yield Action(xdot=np.zeros(6))
+        ctx.memory["f_free"] = np.mean(acc[25:], axis=0)
     if not ok:
         return Outcome(False, "launch", "could not reach the launch pose", {})
     return Outcome(True, "launch", "", {"preshape": pre.kind, "preshape_inner": pre.inner})

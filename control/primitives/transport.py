@@ -64,8 +64,8 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
         if expected is not None and payload < p.min_payload_fraction * expected:
             return Outcome(False, "lift", f"object not held: wrist feels {payload:.2f} N of "
                            f"{expected:.2f} N expected", metrics)
-    if not ok:
-        return Outcome(False, "lift", "did not reach the lift height", metrics)
+    if not ok and lifted < 0.8 * p.height:
+        return Outcome(False, "lift", f"lifted only {lifted:.3f} m of {p.height:g} m", metrics)
     return Outcome(True, "lift", "", metrics)
 
 
@@ -89,7 +89,7 @@ def transporting(ctx: Context, p: TransportParams, state) -> Prim:  # noqa: ANN0
     ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque),
                                  timeout_s=np.linalg.norm(dest - pose.pos) / p.speed * 3 + 2, first=state)
     err = float(np.linalg.norm(ctx.robot.palm_pose().pos - dest))
-    if not ok:
+    if not ok and err > 0.015:
         return Outcome(False, "transport", f"did not reach the destination ({err:.3f} m off)",
                        {"transport_error_m": err})
     return Outcome(True, "transport", "", {"transport_error_m": err})

@@ -2,7 +2,9 @@
 
 `command_torque` clamps to the joint torque limits, converts to puck torques
 and keeps them for the next bus cycle (the driver sends them, group-broadcast);
-what it returns is what the pucks will apply, after their own saturation.
+what it returns is what the pucks will apply. A puck torque is 14 bits; when
+one would saturate, its transmission block (J2/J3, J5/J6 differentials) is
+scaled down as a whole, so no joint ever gets more than it asked for.
 Velocities are differentiated from positions and low-pass filtered, as
 libbarrett does (``joint_velocity_filter``, 180 rad/s in wam7w.conf).
 """
@@ -15,6 +17,7 @@ from typing import Protocol
 import numpy as np
 
 from drivers.barrett import conversions as cv
+from drivers.barrett.protocol import MAX_PUCK_TORQUE
 from hal.arm import N_JOINTS, WAM7_LIMITS, Arm, ArmCommand, ArmState, JointLimits
 
 #: Cut-off of the joint velocity low-pass filter [rad/s] (wam7w.conf ``omega_p``).
@@ -61,7 +64,7 @@ class BarrettArm(Arm):
         tau = np.clip(command.tau, -self.limits.torque, self.limits.torque)
         clamped = bool(np.any(tau != command.tau))
         pt = cv.joint_torques_to_puck_torques(tau, self._ipnm)
-        if np.any(np.abs(pt) > cv.MAX_PUCK_TORQUE):
+        if np.any(np.abs(pt) > MAX_PUCK_TORQUE):
             # A puck would saturate: scale its transmission block down as a whole
             # and report the joint torques that produces (from the unrounded
             # values: rounding is below the pucks' resolution).

@@ -20,7 +20,7 @@ from pathlib import Path
 from types import TracebackType
 
 from drivers.barrett.errors import CanBusError
-from drivers.barrett.protocol import CAN_SFF_MASK
+from drivers.barrett.protocol import CAN_SFF_MASK, GROUP_MASK
 from hal.errors import ConfigurationError
 
 #: Environment variable naming the CAN interface when the config does not.
@@ -94,12 +94,19 @@ class CanBus(abc.ABC):
         self.close()
 
 
-def how_to_choose(name: str) -> str:
-    """The hint appended to every "no such bus" message."""
+def how_to_choose(name: str, bring_up: bool = True) -> str:
+    """The hint appended to every "no such bus" message.
+
+    Args:
+        name: the interface that was asked for.
+        bring_up: also say how to bring a CAN interface of that name up.
+    """
+    choose = f"the driver config `can_interface` / env {ENV_CAN_INTERFACE}"
+    if not bring_up:
+        return f"Choose the WAM's CAN interface with {choose}"
     return (
         f"Connect the WAM's CAN adapter and bring it up "
-        f"(`ip link set {name} up type can bitrate 1000000`), or choose another with "
-        f"the driver config `can_interface` / env {ENV_CAN_INTERFACE}"
+        f"(`ip link set {name} up type can bitrate 1000000`), or choose another with {choose}"
     )
 
 
@@ -131,7 +138,7 @@ def check_interface(name: str, sysfs: Path = SYSFS_NET) -> None:
     if kind != ARPHRD_CAN:
         raise ConfigurationError(
             f"barrett driver: interface {name!r} exists but is not a CAN interface "
-            f"({path}/type is {kind}, CAN is {ARPHRD_CAN}). " + how_to_choose(name)
+            f"({path}/type is {kind}, CAN is {ARPHRD_CAN}). " + how_to_choose(name, bring_up=False)
         )
     if not flags & IFF_UP:
         raise ConfigurationError(
@@ -154,6 +161,21 @@ def unpack_frame(raw: bytes) -> CanFrame | None:
     if can_id & (_CAN_EFF_FLAG | _CAN_RTR_FLAG | _CAN_ERR_FLAG):
         return None
     return CanFrame(can_id & CAN_SFF_MASK, data[: min(length, 8)])
+
+
+def _only_replies(sock: socket.socket) -> None:
+    """Let the kernel drop what the driver would: everything but group-addressed data frames.
+
+    Every puck reply goes to a feedback group (the 0x400 bit of the id set), so
+    ``id & mask == 0x400 & mask`` with the group bit and the extended/remote
+    flags in the mask passes exactly the standard data frames to groups.
+    """
+    level = getattr(socket, "SOL_CAN_RAW", None)
+    option = getattr(socket, "CAN_RAW_FILTER", None)
+    if level is None or option is None:
+        return
+    mask = GROUP_MASK | _CAN_EFF_FLAG | _CAN_RTR_FLAG
+    sock.setsockopt(level, option, struct.pack("=II", GROUP_MASK, mask))
 
 
 class SocketCanBus(CanBus):
@@ -182,8 +204,16 @@ class SocketCanBus(CanBus):
                 f"barrett driver: this Python has no SocketCAN (socket.AF_CAN), needed to "
                 f"open CAN interface {name!r}; the driver runs on Linux only"
             )
-        sock = socket.socket(af_can, socket.SOCK_RAW, can_raw)
         try:
+            sock = socket.socket(af_can, socket.SOCK_RAW, can_raw)
+        except OSError as e:
+            raise ConfigurationError(
+                f"barrett driver: cannot open a SocketCAN socket for {name!r}: "
+                f"{os.strerror(e.errno) if e.errno else e} (is the kernel's can_raw module "
+                f"loaded? `modprobe can_raw`)"
+            ) from e
+        try:
+            _only_replies(sock)
             sock.bind((name,))
         except OSError as e:
             sock.close()

@@ -43,7 +43,7 @@ class BarrettConfig:
         zero_at_home: if the safety module says the WAM is not zeroed, define
             the current pose as `home` (only when it really is there).
         tare_on_configure: tare the F/T sensor once configured (libbarrett does).
-        ft_accel: also poll the F/T's accelerometer (once per hand poll).
+        ft_accel: also poll the F/T's accelerometer (once per hand poll period).
         hand_tstop_ms: write this TSTOP [ms] to the hand pucks; None keeps theirs.
         max_hand_writes_per_cycle: hand property writes sent per cycle, so a
             hand command never crowds out the arm's frames.
@@ -63,11 +63,11 @@ class BarrettConfig:
     tare_on_configure: bool = True
     ft_accel: bool = False
     hand_tstop_ms: int | None = None
-    max_hand_writes_per_cycle: int = 4
+    max_hand_writes_per_cycle: int = 2
 
     @property
     def hand_every(self) -> int:
-        """Cycles per hand poll (each poll spreads P, SG, MODE over 3 cycles)."""
+        """Cycles per hand poll: P, SG, MODE in turn, then the safety slot, then free."""
         return max(4, round(self.hand_period / self.control_period))
 
     @property

@@ -67,7 +67,7 @@ WAM7_J2MP: FloatArray = np.array(
     ]
 )
 #: Motor angle -> joint angle (low_level_wam-inl.h: ``m2jp = inverse(j2mp)``).
-WAM7_M2JP: FloatArray = np.linalg.inv(WAM7_J2MP)
+WAM7_M2JP: FloatArray = np.linalg.inv(WAM7_J2MP).astype(np.float64)
 #: Joint torque -> motor torque (``j2mt = m2jp^T``: the same power on both sides).
 WAM7_J2MT: FloatArray = WAM7_M2JP.T.copy()
 for _m in (WAM7_J2MP, WAM7_M2JP, WAM7_J2MT):

@@ -78,6 +78,11 @@ class BarrettDriver(Driver):
         ConfigurationError: a config key is unknown or a value is invalid.
     """
 
+    arm: BarrettArm
+    hand: BarrettHand
+    ft: BarrettForceTorque
+    strain: BarrettStrain
+
     def __init__(
         self,
         *,
@@ -122,7 +127,9 @@ class BarrettDriver(Driver):
             except ConfigurationError as e:
                 if cfg.can_interface_source == "default":
                     raise
-                raise ConfigurationError(f"{e} (name from {cfg.can_interface_source})") from e
+                raise ConfigurationError(
+                    f"{e} (the name came from {cfg.can_interface_source})"
+                ) from e
         try:
             self._configure_on(PuckBus(bus))
         except BaseException:
@@ -226,11 +233,15 @@ class BarrettDriver(Driver):
         pucks = self._require_configured("cycle")
         cfg = self.config
         k, self._cycle = self._cycle, self._cycle + 1
+        slots = self._slots(k)
         if self.lifecycle is Lifecycle.ACTIVE:
             self._send_arm_torques(pucks)
-            for node, prop, value in self.hand.pop_writes(cfg.max_hand_writes_per_cycle):
-                pucks.send_set(node, prop, value)
-        expected = self._send_requests(pucks, self._slot(k))
+            if not {"hand_p", "hand_sg", "hand_mode"} & set(slots):
+                # Only in cycles without a hand poll: the bus time of one cycle
+                # (1 Mbit/s, ~0.1 ms a frame) has room for one or the other.
+                for node, prop, value in self.hand.pop_writes(cfg.max_hand_writes_per_cycle):
+                    pucks.send_set(node, prop, value)
+        expected = self._send_requests(pucks, *slots)
         replies = pucks.collect(expected, cfg.reply_timeout)
         now = self.time()
         self._absorb(replies, now)
@@ -367,19 +378,23 @@ class BarrettDriver(Driver):
         pucks.send_packed_torques(pr.Group.LOWER_WAM, pr.MotorProp.T, pt[:n])
         pucks.send_packed_torques(pr.Group.UPPER_WAM, pr.MotorProp.T, pt[n:])
 
-    def _slot(self, k: int) -> str:
-        """Which slow poll cycle `k` carries: spread out so no cycle carries two."""
-        every = self.config.hand_every
-        slot = k % every
-        if slot == 0:
-            return "hand_p"
-        if slot == 1:
-            return "hand_sg"
-        if slot == 2:
-            return "hand_mode"
-        if slot == 3 and (k // every) % self.config.safety_every == 0:
-            return "safety"
-        return ""
+    def _slots(self, k: int) -> tuple[str, ...]:
+        """The slow polls cycle `k` carries, spread so that no cycle overruns the bus.
+
+        Every cycle: 2 torque frames, 2 requests, 9 replies (~1.2 ms at 1 Mbit/s).
+        A hand poll adds 1 request and 4 replies; slot 3 carries the safety
+        module's MODE and the accelerometer, and the hand's writes.
+        """
+        cfg = self.config
+        slot = k % cfg.hand_every
+        if slot < 3:
+            return (("hand_p", "hand_sg", "hand_mode")[slot],)
+        if slot > 3:
+            return ()
+        out = ("accel",) if cfg.ft_accel else ()
+        if (k // cfg.hand_every) % cfg.safety_every == 0:
+            out += ("safety",)
+        return out
 
     def _send_requests(self, pucks: PuckBus, *slots: str) -> list[ReplyKey]:
         pucks.send_get(pr.Group.WAM, pr.MotorProp.P)
@@ -389,9 +404,9 @@ class BarrettDriver(Driver):
             if slot == "hand_p":
                 pucks.send_get(pr.Group.HAND, pr.MotorProp.P)
                 expected += [position_key(n) for n in pr.HAND_NODES]
-                if self.config.ft_accel:
-                    pucks.send_get(pr.FT_NODE, pr.FtProp.A)
-                    expected.append(_A)
+            elif slot == "accel":
+                pucks.send_get(pr.FT_NODE, pr.FtProp.A)
+                expected.append(_A)
             elif slot == "hand_sg":
                 pucks.send_get(pr.Group.HAND, pr.MotorProp.SG)
                 expected += [prop_key(n, pr.MotorProp.SG) for n in pr.HAND_NODES]
@@ -405,7 +420,8 @@ class BarrettDriver(Driver):
 
     def _poll_everything(self, pucks: PuckBus) -> None:
         """Read every sensor once (end of configure), so read() works at once."""
-        expected = self._send_requests(pucks, "hand_p", "hand_sg", "hand_mode", "safety")
+        slots = ["hand_p", "hand_sg", "hand_mode", "safety"] + ["accel"] * self.config.ft_accel
+        expected = self._send_requests(pucks, *slots)
         replies = pucks.collect(expected, self.config.configure_timeout)
         silent = sorted({k.node for k in replies.missing})
         if silent:
@@ -446,7 +462,7 @@ class BarrettDriver(Driver):
         sg = [v.get(prop_key(n, pr.MotorProp.SG)) for n in pr.HAND_NODES[:3]]
         if all(s is not None for s in sg):
             try:
-                self.strain.update(sg)  # type: ignore[arg-type]
+                self.strain.update([int(s) for s in sg if s is not None])
             except MessageError as e:
                 self.bad_values += 1
                 log.warning("barrett driver: %s (keeping the last strain reading)", e)

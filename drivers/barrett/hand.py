@@ -183,6 +183,11 @@ class BarrettHand(Hand):
             while queue and (limit is None or len(out) < limit):
                 prop, value = queue.pop(0)
                 out.append((self._nodes[i], prop, value))
+                if not queue:
+                    # The command is on the bus only now: start judging its motion.
+                    m = self._motors[i]
+                    m.polls_since_command, m.seen_moving, m.unchanged_polls = 0, False, 0
+                    self._hi_polls = 0
         return out
 
     def update_positions(self, primary: Sequence[int], secondary: Sequence[int | None]) -> None:
@@ -246,7 +251,7 @@ class BarrettHand(Hand):
         self, i: int, mode: HandMode, value: float, speed: float, torque: float
     ) -> list[tuple[int, int]]:
         cts, ipnm = self._cts[i], self._ipnm[i]
-        mt = int(min(cv.MAX_PUCK_TORQUE, math.floor(cv.hand_torque_to_puck(torque, i, ipnm))))
+        mt = int(min(pr.MAX_PUCK_TORQUE, math.floor(cv.hand_torque_to_puck(torque, i, ipnm))))
         P = pr.MotorProp
         if mode is HandMode.POSITION:
             # MV of 0 would leave the move hanging; 1 count/ms is the slowest there is.

@@ -68,7 +68,7 @@ class BarrettStrain(StrainGauges):
     """F1, F2, F3's fingertip strain gauges, raw 12-bit counts (hand pucks' SG)."""
 
     def __init__(self) -> None:
-        self._reading = StrainReading((RAW_UNLOADED,) * 3)  # type: ignore[arg-type]
+        self._reading = StrainReading((RAW_UNLOADED, RAW_UNLOADED, RAW_UNLOADED))
 
     def read(self) -> StrainReading:
         return self._reading

@@ -104,3 +104,57 @@ def jac_site(driver: SimDriver, site: str) -> tuple[np.ndarray, np.ndarray]:
     jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     mujoco.mj_jacSite(m, d, jp, jr, m.site(site).id)
     return jp[:, driver._arm_vadr], jr[:, driver._arm_vadr]
+
+
+def _rot_error(r: np.ndarray, r_target: np.ndarray) -> np.ndarray:
+    """Small-angle rotation vector taking `r` to `r_target` (world frame)."""
+    return 0.5 * sum(np.cross(r[:, i], r_target[:, i]) for i in range(3))
+
+
+class PalmImpedance:
+    """Test-side Cartesian impedance controller of the palm (site ``hand/palm``):
+    gravity compensation (qfrc_bias) + J^T (spring-damper on the palm's position
+    and orientation) + joint damping. The spring's stiffness along z sets how hard
+    the hand presses when its target is below a surface."""
+
+    def __init__(self, driver: SimDriver, k_xy: float = 3000.0, k_z: float = 400.0,
+                 k_rot: float = 40.0, d_lin: float = 60.0, d_rot: float = 2.0,
+                 d_joint: float = 0.5) -> None:
+        self.d = driver
+        m, data = driver.model, driver.data
+        self.site = m.site("hand/palm").id
+        self.p_target = data.site_xpos[self.site].copy()
+        self.r_target = data.site_xmat[self.site].reshape(3, 3).copy()
+        self.k = np.array([k_xy, k_xy, k_z])
+        self.k_rot, self.d_lin, self.d_rot, self.d_joint = k_rot, d_lin, d_rot, d_joint
+
+    def palm(self) -> tuple[np.ndarray, np.ndarray]:
+        data = self.d.data
+        return data.site_xpos[self.site].copy(), data.site_xmat[self.site].reshape(3, 3).copy()
+
+    def torque(self) -> np.ndarray:
+        d = self.d
+        p, r = self.palm()
+        jp, jr = jac_site(d, "hand/palm")
+        dq = d.data.qvel[d._arm_vadr]
+        force = self.k * (self.p_target - p) - self.d_lin * (jp @ dq)
+        moment = self.k_rot * _rot_error(r, self.r_target) - self.d_rot * (jr @ dq)
+        return (d.data.qfrc_bias[d._arm_vadr] + jp.T @ force + jr.T @ moment
+                - self.d_joint * dq)
+
+    def cycle(self) -> None:
+        self.d.arm.command_torque(ArmCommand(tau=self.torque()))
+        self.d.cycle()
+
+    def run(self, n: int) -> None:
+        for _ in range(n):
+            self.cycle()
+
+    def move_to(self, p_target: np.ndarray, speed: float = 0.1) -> None:
+        """Ramp the target to `p_target` [m] at `speed` [m/s], cycling the driver."""
+        start = self.p_target.copy()
+        dist = float(np.linalg.norm(np.asarray(p_target) - start))
+        n = max(1, int(math.ceil(dist / speed / self.d.control_period)))
+        for k in range(1, n + 1):
+            self.p_target = start + (np.asarray(p_target) - start) * k / n
+            self.cycle()

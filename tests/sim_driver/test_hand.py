@@ -20,6 +20,8 @@ F3 = 2
 #: with the soft default wrist gains (kp 50 N m/rad) the 20-40 N a blocked
 #: finger pushes with turns the whole hand away from a world-fixed obstacle.
 STIFF = 30.0
+#: Longest delay from a finger coming to rest to its STALLED report [s].
+STALL_REPORT_S = 0.1
 
 
 def _f3_inner_midpoint(inner: float) -> np.ndarray:
@@ -183,7 +185,8 @@ def test_blocked_finger_reports_stalled_soon_after_it_stops(max_torque: float) -
     print(f"F3 stopped at {k_stop * d.control_period:.3f} s (inner {inner_a[k_stop]:.3f}, distal "
           f"{outer_a[k_stop]:.3f} rad), STALLED at {k_stall * d.control_period:.3f} s "
           f"(delay {delay * 1e3:.0f} ms)")
-    assert delay <= 0.05
+    # OWD: encoder unchanged for 6 hand cycles; the sim's puck checks a 100 ms window
+    assert delay <= STALL_REPORT_S
     # not before it was blocked: still moving freely at the start of the move
     assert k_stall * d.control_period > 0.1
     assert all(s == FingerStatus.STALLED for s in status[k_stall:]), "STALLED is latched"

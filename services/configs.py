@@ -1,0 +1,69 @@
+"""Build the frozen config dataclasses of the processes from plain maps (JSON).
+
+The supervisor hands each child its config as one JSON argument; an error
+names the field, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any, TypeVar
+
+from services.zenoh_config import ZenohConfig
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A process config is wrong; the message names the field."""
+
+
+def from_dict(cls: type[T], data: dict[str, Any], where: str) -> T:
+    """`cls(**data)` with lists turned into tuples and a nested ``zenoh`` map into a ZenohConfig."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a map, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(f"{where}: unknown field(s) {unknown}; allowed: {sorted(fields)}")
+    kwargs: dict[str, Any] = {}
+    for k, v in data.items():
+        if k == "zenoh" and isinstance(v, dict):
+            v = from_dict(ZenohConfig, v, f"{where}.zenoh")
+        elif isinstance(v, list) and k != "driver_config":
+            v = tuple(v)
+        kwargs[k] = v
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def to_dict(config: Any) -> dict[str, Any]:
+    """The JSON-able map of a config dataclass (inverse of `from_dict`)."""
+    out = {}
+    for f in dataclasses.fields(config):
+        v = getattr(config, f.name)
+        if dataclasses.is_dataclass(v):
+            v = to_dict(v)
+        out[f.name] = v
+    return out
+
+
+def to_json(config: Any) -> str:
+    return json.dumps(to_dict(config))
+
+
+def load_json_arg(text: str, where: str) -> dict[str, Any]:
+    """A JSON map from a command-line argument: inline JSON, or ``@FILE``."""
+    try:
+        if text.startswith("@"):
+            with open(text[1:], encoding="utf-8") as fh:
+                text = fh.read()
+        obj = json.loads(text)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{where}: not valid JSON ({exc})") from None
+    if not isinstance(obj, dict):
+        raise ConfigError(f"{where}: expected a JSON object")
+    return obj

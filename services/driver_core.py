@@ -1,0 +1,272 @@
+"""The driver node's lifecycle and enforcement, without any transport.
+
+`DriverCore.tick(command, now)` is one control period: watchdog, apply the
+newest fresh command (clamped and guarded), `driver.cycle()`, read, check the
+limits, and return the state message to publish. Requests (arm, hold, e-stop,
+reset) are methods called from the same thread as `tick`.
+
+Wire modes: IDLE -arm-> ACTIVE -> HOLD / ESTOP / FAULT; every way out of
+HOLD, FAULT and ESTOP is an explicit re-arm (ESTOP needs a release first).
+After an arm the HAL driver stays inactive (the sim's brake, the WAM's
+gravity hold) until the first command answering a state of the armed period
+arrives: a stale command is never replayed.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hal.arm import ArmCommand
+from hal.driver import Driver, Lifecycle, RobotState
+from hal.errors import HalError
+from hal.hand import HandCommand
+from hal.messages import CommandMsg, Mode, StateMsg
+from services.replies import RequestError
+from services.safety import SafetyLimits, arm_violation, clamp_torque, force_violation, guard_hand
+
+log = logging.getLogger(__name__)
+
+CLOCKS = ("realtime", "lockstep")
+
+
+@dataclass(frozen=True)
+class CoreConfig:
+    """Attributes:
+        clock: ``realtime`` (watchdog in wall time) or ``lockstep`` (in ticks).
+        control_period: one tick [s].
+        watchdog: longest time without a fresh command while ACTIVE [s].
+        limits: what is enforced whatever the controller sends.
+    """
+
+    clock: str = "realtime"
+    control_period: float = 0.002
+    watchdog: float = 0.010
+    limits: SafetyLimits = field(default_factory=SafetyLimits)
+
+    def __post_init__(self) -> None:
+        if self.clock not in CLOCKS:
+            raise ValueError(f"clock: {self.clock!r} is not one of {list(CLOCKS)}")
+        for name in ("control_period", "watchdog"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"{name}: expected a positive number of seconds, got {v!r}")
+
+    @property
+    def watchdog_ticks(self) -> int:
+        return max(1, round(self.watchdog / self.control_period))
+
+
+@dataclass
+class Counters:
+    ticks: int = 0
+    applied: int = 0
+    missed: int = 0  # ACTIVE ticks without a fresh command
+    clamped: int = 0
+    stale: int = 0  # commands older than the arm tick, ignored
+    nonfinite: int = 0
+    faults: int = 0
+
+
+class DriverCore:
+    """Owns one configured HAL driver; not thread-safe (one loop thread)."""
+
+    def __init__(self, driver: Driver, config: CoreConfig) -> None:
+        self.driver = driver
+        self.config = config
+        self.mode = Mode.IDLE
+        self.reason = ""
+        self.note = ""  # per-tick note while ACTIVE (strain guard)
+        self.seq = -1  # seq of the last state built
+        self.arm_seq = 0  # commands answering an earlier state are stale
+        self.cmd_seq = -1  # seq of the last command applied
+        self.count = Counters()
+        self.last_robot: RobotState | None = None
+        self._last_hand: HandCommand | None = None
+        self._fresh_at = 0.0  # when the last fresh command was applied (or the arm)
+        self._ticks_without = 0
+        self.trial: dict[str, Any] | None = None
+        self.last_robot = driver.read()
+
+    # ------------------------------------------------------------ requests
+
+    def arm(self, release: bool = False, now: float = 0.0) -> dict[str, Any]:
+        """Re-arm: IDLE/HOLD/FAULT -> ACTIVE; ESTOP only with `release`."""
+        if self.mode == Mode.ESTOP and not release:
+            raise RequestError("estop", f"e-stop latched ({self.reason}); release it first: "
+                                        "arm with {\"release\": true} or estop with {\"release\": true}")
+        if self.mode == Mode.ACTIVE:
+            return {"mode": self.mode.value, "armed_at": self.arm_seq, "note": "already active"}
+        try:
+            robot = self.driver.read()
+        except (HalError, ValueError) as exc:
+            raise RequestError("fault", f"cannot arm: the devices do not read ({exc})") from None
+        why = arm_violation(robot, self.config.limits) or force_violation(robot, self.config.limits)
+        if why:
+            raise RequestError("unsafe", f"cannot arm: {why}")
+        self.last_robot = robot
+        self.driver.deactivate()  # the HAL driver activates on the first fresh command
+        self.mode, self.reason, self.note = Mode.ACTIVE, "", ""
+        self.arm_seq = self.seq + 1  # the first state of the armed period
+        self._fresh_at = now
+        self._ticks_without = 0
+        self._last_hand = None
+        return {"mode": self.mode.value, "armed_at": self.arm_seq}
+
+    def hold(self, reason: str) -> dict[str, Any]:
+        if self.mode == Mode.ACTIVE:
+            self._enter(Mode.HOLD, reason)
+        return {"mode": self.mode.value, "reason": self.reason}
+
+    def estop(self, reason: str) -> dict[str, Any]:
+        if self.mode != Mode.ESTOP:
+            self._enter(Mode.ESTOP, reason)
+        return {"mode": self.mode.value, "reason": self.reason}
+
+    def release(self) -> dict[str, Any]:
+        """ESTOP -> IDLE (a re-arm is still needed to move)."""
+        if self.mode == Mode.ESTOP:
+            self._enter(Mode.IDLE, "e-stop released")
+        return {"mode": self.mode.value, "reason": self.reason}
+
+    def fault(self, reason: str) -> None:
+        self.count.faults += 1
+        if self.mode != Mode.ESTOP:
+            self._enter(Mode.FAULT, reason)
+
+    def reset_trial(self, **kwargs: Any) -> dict[str, Any]:
+        """Sim only: robot to READY, object placed; the driver goes IDLE."""
+        fn = getattr(self.driver, "reset_trial", None)
+        if fn is None:
+            raise RequestError("unsupported", f"reset: the {type(self.driver).__name__} has no trials (sim only)")
+        if self.mode == Mode.ESTOP:
+            raise RequestError("estop", f"reset refused: e-stop latched ({self.reason}); release it first")
+        self._enter(Mode.IDLE, "")
+        try:
+            trial = fn(**kwargs)
+        except (ValueError, TypeError, HalError) as exc:
+            raise RequestError("bad_request", f"reset: {exc}") from None
+        self.trial = trial
+        self.last_robot = self.driver.read()
+        return trial
+
+    def _enter(self, mode: Mode, reason: str) -> None:
+        if mode != Mode.ACTIVE:
+            try:
+                self.driver.deactivate()  # latches the hold at the measured position
+            except Exception as exc:
+                log.error("deactivate failed: %s", exc)
+        if mode != self.mode or reason:
+            log.warning("mode %s -> %s%s", self.mode.value, mode.value, f" ({reason})" if reason else "")
+        self.mode, self.reason, self.note = mode, reason, ""
+
+    # ---------------------------------------------------------------- tick
+
+    def tick(self, cmd: CommandMsg | None, now: float) -> StateMsg:
+        """One control period; `cmd` is the newest command received (or None)."""
+        self.count.ticks += 1
+        if self.mode == Mode.ACTIVE:
+            self._apply(cmd, now)
+        try:
+            self.driver.cycle()
+        except Exception as exc:
+            self.fault(f"cycle failed: {type(exc).__name__}: {exc}")
+        try:
+            robot = self.driver.read()
+            self.last_robot = robot
+        except Exception as exc:
+            if self.mode != Mode.FAULT:
+                self.fault(f"read failed: {type(exc).__name__}: {exc}")
+            robot = self.last_robot  # type: ignore[assignment]
+        else:
+            if self.mode == Mode.ACTIVE:
+                why = arm_violation(robot, self.config.limits) or force_violation(robot, self.config.limits)
+                if why:
+                    self._enter(Mode.HOLD, why)
+        self.seq += 1
+        reason = self.reason if self.mode != Mode.ACTIVE else self.note
+        return StateMsg(seq=self.seq, mode=self.mode, robot=robot, reason=reason,
+                        cmd_seq=self.cmd_seq, missed=self.count.missed, clamped=self.count.clamped)
+
+    def _apply(self, cmd: CommandMsg | None, now: float) -> None:
+        fresh = cmd is not None and cmd.seq > self.cmd_seq and cmd.seq >= self.arm_seq
+        if cmd is not None and cmd.seq < self.arm_seq and cmd.seq > self.cmd_seq:
+            self.count.stale += 1
+        tau = None
+        if fresh:
+            assert cmd is not None
+            tau, clamped = clamp_torque(cmd.arm.tau, self.config.limits)
+            if tau is None:
+                self.count.nonfinite += 1
+                fresh = False
+            elif clamped:
+                self.count.clamped += 1
+        if not fresh:
+            self.count.missed += 1
+            self._ticks_without += 1
+            if self._watchdog_expired(now):
+                ms = (now - self._fresh_at) * 1e3 if self.config.clock == "realtime" else \
+                    self._ticks_without * self.config.control_period * 1e3
+                self._enter(Mode.HOLD, f"watchdog: no command for {ms:.0f} ms")
+                return
+            self._guard_hand_only()
+            return
+        assert cmd is not None and tau is not None
+        self._fresh_at, self._ticks_without = now, 0
+        try:
+            if self.driver.lifecycle is not Lifecycle.ACTIVE:
+                self.driver.activate()
+            self.driver.arm.command_torque(ArmCommand(tau=tau))
+            self._last_hand = cmd.hand
+            self._command_hand(cmd.hand)
+            if cmd.extra.get("tare") is True:
+                self.driver.ft.tare()
+        except Exception as exc:
+            self.fault(f"command failed: {type(exc).__name__}: {exc}")
+            return
+        self.cmd_seq = cmd.seq
+        self.count.applied += 1
+
+    def _watchdog_expired(self, now: float) -> bool:
+        if self.config.clock == "lockstep":
+            return self._ticks_without > self.config.watchdog_ticks
+        return now - self._fresh_at > self.config.watchdog
+
+    def _command_hand(self, hand_cmd: HandCommand) -> None:
+        r = self.last_robot
+        assert r is not None
+        guarded, self.note = guard_hand(hand_cmd, r.hand, r.strain, self.config.limits)
+        self.driver.hand.command(guarded)
+
+    def _guard_hand_only(self) -> None:
+        """Between fresh commands the strain guard still applies every tick."""
+        if self._last_hand is None or self.driver.lifecycle is not Lifecycle.ACTIVE:
+            return
+        r = self.last_robot
+        assert r is not None
+        guarded, note = guard_hand(self._last_hand, r.hand, r.strain, self.config.limits)
+        self.note = note
+        if guarded is not self._last_hand:
+            try:
+                self.driver.hand.command(guarded)
+            except Exception as exc:
+                self.fault(f"command failed: {type(exc).__name__}: {exc}")
+
+    # ------------------------------------------------------------ reporting
+
+    def status(self) -> dict[str, Any]:
+        c = self.count
+        return {
+            "mode": self.mode.value, "reason": self.reason, "note": self.note,
+            "seq": self.seq, "cmd_seq": self.cmd_seq, "armed_at": self.arm_seq,
+            "lifecycle": self.driver.lifecycle.value, "clock": self.config.clock,
+            "control_period": self.config.control_period,
+            "watchdog_ms": self.config.watchdog * 1e3,
+            "ticks": c.ticks, "applied": c.applied, "missed": c.missed, "clamped": c.clamped,
+            "stale": c.stale, "nonfinite": c.nonfinite, "faults": c.faults,
+            "q": None if self.last_robot is None else np.asarray(self.last_robot.arm.q).tolist(),
+        }

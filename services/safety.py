@@ -1,0 +1,121 @@
+"""The driver node's last line of defence, as pure functions over HAL values.
+
+Whatever the controller sends: torques are clamped to the arm's limits and
+never non-finite; a joint too fast or beyond its range, or a wrist force above
+the limit, asks for HOLD; a finger whose strain gauge leaves the safe range
+stops closing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hal.arm import WAM7_LIMITS, JointLimits
+from hal.driver import RobotState
+from hal.hand import FINGERS, HandCommand, HandMode, HandState
+from hal.strain import RAW_SAFE_RANGE, StrainReading
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """What the driver node enforces.
+
+    Attributes:
+        joints: joint position, velocity and torque limits.
+        position_tolerance: how far beyond a joint limit the arm may be before
+            HOLD [rad]; inside it, only moving further out trips.
+        outward_speed: speed away from the range that trips inside the tolerance [rad/s].
+        force_limit: largest wrist force magnitude [N].
+        strain_range: raw strain counts outside which a finger stops closing.
+    """
+
+    joints: JointLimits = field(default_factory=lambda: WAM7_LIMITS)
+    position_tolerance: float = 0.05
+    outward_speed: float = 0.05
+    force_limit: float = 80.0
+    strain_range: tuple[int, int] = RAW_SAFE_RANGE
+
+    def __post_init__(self) -> None:
+        for name in ("position_tolerance", "outward_speed", "force_limit"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"safety.{name}: expected a finite number >= 0, got {v!r}")
+        lo, hi = self.strain_range
+        if not 0 <= lo < hi <= 4095:
+            raise ValueError(f"safety.strain_range: need 0 <= lo < hi <= 4095, got {self.strain_range}")
+
+
+def clamp_torque(tau: np.ndarray, limits: SafetyLimits) -> tuple[np.ndarray | None, bool]:
+    """(clamped torque, whether clamping changed it); None when any value is not finite."""
+    tau = np.asarray(tau, dtype=float)
+    if tau.shape != limits.joints.torque.shape or not np.all(np.isfinite(tau)):
+        return None, False
+    out = np.clip(tau, -limits.joints.torque, limits.joints.torque)
+    return out, bool(np.any(out != tau))
+
+
+def arm_violation(state: RobotState, limits: SafetyLimits) -> str | None:
+    """Why the arm must HOLD now (too fast, or beyond a joint limit), or None."""
+    j = limits.joints
+    q, dq = state.arm.q, state.arm.dq
+    fast = np.abs(dq) > j.velocity
+    if np.any(fast):
+        i = int(np.argmax(np.abs(dq) - j.velocity))
+        return f"joint velocity: J{i + 1} {abs(dq[i]):.2f} rad/s above the limit {j.velocity[i]:.2f} rad/s"
+    tol, v = limits.position_tolerance, limits.outward_speed
+    for i in range(len(q)):
+        below, above = j.lower[i] - q[i], q[i] - j.upper[i]
+        if below > tol or above > tol or (below > 0 and dq[i] < -v) or (above > 0 and dq[i] > v):
+            return (f"joint position: J{i + 1} {q[i]:.3f} rad outside "
+                    f"[{j.lower[i]:.2f}, {j.upper[i]:.2f}] rad")
+    return None
+
+
+def force_violation(state: RobotState, limits: SafetyLimits) -> str | None:
+    f = float(np.linalg.norm(state.ft.force))
+    if f > limits.force_limit:
+        return f"wrist force {f:.1f} N above the limit {limits.force_limit:.0f} N"
+    return None
+
+
+def strain_out_of_range(strain: StrainReading, limits: SafetyLimits) -> list[int]:
+    lo, hi = limits.strain_range
+    return [i for i, v in enumerate(strain.raw) if not lo <= v <= hi]
+
+
+def _opens(mode: HandMode, value: float, inner: float) -> bool:
+    if mode == HandMode.POSITION:
+        return value < inner - 1e-3
+    if mode in (HandMode.VELOCITY, HandMode.TORQUE):
+        return value < 0
+    return mode == HandMode.IDLE
+
+
+def guard_hand(cmd: HandCommand, hand: HandState, strain: StrainReading,
+               limits: SafetyLimits) -> tuple[HandCommand, str]:
+    """The hand command with every finger whose strain is out of range stopped
+    where it is (velocity 0) unless the command opens it; and a note naming them."""
+    bad = strain_out_of_range(strain, limits)
+    if not bad:
+        return cmd, ""
+    modes = list(cmd.mode)
+    values = np.array(cmd.value, dtype=float)
+    stopped = []
+    for i in bad:
+        if not _opens(modes[i], float(values[i]), float(hand.inner[i])):
+            modes[i], values[i] = HandMode.VELOCITY, 0.0
+            stopped.append(i)
+    lo, hi = limits.strain_range
+    note = "; ".join(
+        f"strain {FINGERS[i]} {strain.raw[i]} outside {lo}..{hi}: "
+        + ("finger stopped" if i in stopped else "finger opening")
+        for i in bad
+    )
+    if not stopped:
+        return cmd, note
+    guarded = HandCommand(mode=tuple(modes), value=values,  # type: ignore[arg-type]
+                          max_velocity=cmd.max_velocity, max_torque=cmd.max_torque)
+    return guarded, note

@@ -1,0 +1,126 @@
+"""Eq. 1 and Eq. 2 checked numerically on the controller's own robot model."""
+
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from control.engine import Action, Engine, Outcome
+from control.osc import OperationalSpaceController, damped_pinv
+from control.robot import RobotModel
+from hal.arm import WAM7_LIMITS
+from sim_driver.driver import READY_Q, SimDriver
+from sim_driver.loopback import Loopback
+
+
+def _rotvec(r):
+    angle = np.arccos(np.clip((np.trace(r) - 1) / 2, -1, 1))
+    if angle < 1e-12:
+        return np.zeros(3)
+    return angle / (2 * np.sin(angle)) * np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+
+
+def test_jacobian_matches_finite_differences():
+    robot = RobotModel()
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(WAM7_LIMITS.lower + 0.2, WAM7_LIMITS.upper - 0.2)
+        robot.update(q, np.zeros(7))
+        J = robot.jacobian()
+        p0 = robot.palm_pose()
+        eps = 1e-6
+        for i in range(7):
+            dq = np.zeros(7)
+            dq[i] = eps
+            robot.update(q + dq, np.zeros(7))
+            p1 = robot.palm_pose()
+            lin = (p1.pos - p0.pos) / eps
+            ang = _rotvec(p1.rot @ p0.rot.T) / eps
+            np.testing.assert_allclose(J[:3, i], lin, atol=1e-5)
+            np.testing.assert_allclose(J[3:, i], ang, atol=1e-5)
+        robot.update(q, np.zeros(7))
+
+
+def test_null_space_term_does_not_move_the_hand():
+    robot = RobotModel()
+    osc = OperationalSpaceController(robot)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        q = rng.uniform(WAM7_LIMITS.lower + 0.3, WAM7_LIMITS.upper - 0.3)
+        robot.update(q, np.zeros(7))
+        J = robot.jacobian()
+        xdot = rng.normal(size=6) * 0.05
+        with_null = osc.joint_velocity(q, xdot)
+        osc.gains.null_gain = 0.0
+        without = osc.joint_velocity(q, xdot)
+        osc.gains.null_gain = 0.5
+        if np.max(np.abs(with_null) / osc.gains.max_joint_speed) < 0.99:  # not speed-capped
+            np.testing.assert_allclose(J @ with_null, J @ without, atol=2e-3 * np.linalg.norm(xdot) + 1e-6)
+            assert not np.allclose(with_null, without)  # the term is really there
+
+
+def test_mass_matrix_and_gravity_are_the_robots():
+    """Eq. 2's M and g from the controller's model equal a direct computation on the sim model."""
+    robot = RobotModel()
+    drv = SimDriver()
+    drv.configure()
+    m, d = drv.model, drv.data
+    q = READY_Q + 0.1
+    robot.update(q, np.zeros(7), drv.read().hand)
+    d.qpos[drv._arm_qadr] = q
+    d.qvel[:] = 0
+    mujoco.mj_forward(m, d)
+    full = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, full, d.qM) if hasattr(d, "qM") else mujoco.mj_fullM(m, d, full)
+    idx = drv._arm_vadr
+    np.testing.assert_allclose(robot.mass_matrix(), full[np.ix_(idx, idx)], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(robot.bias(), d.qfrc_bias[idx], rtol=1e-6, atol=1e-6)
+
+
+def _constant_screw(xdot, seconds):
+    def prim(ctx, raw):
+        state = yield Action()
+        t0 = state.robot.t
+        while state.robot.t - t0 < seconds:
+            state = yield Action(xdot=np.array(xdot))
+        return Outcome(True, "done")
+
+    return prim
+
+
+@pytest.mark.parametrize("xdot", [(0.05, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.03, -0.03, 0.0, 0.0, 0.2),
+                                  (0.0, 0.0, 0.0, 0.15, -0.1, 0.0)])
+def test_hand_velocity_screw_is_tracked_within_5_percent(xdot):
+    drv = SimDriver()
+    lb = Loopback(drv, Engine({"screw": _constant_screw(xdot, 1.2)}))
+    samples = []
+    lb.driver.activate()
+    lb.tick()
+    goal = lb.engine.start("screw", {})
+    site = drv.model.site("hand/palm").id
+    body = drv.model.site_bodyid[site]
+    vel = np.zeros(6)
+    while lb.engine.result(goal) is None:
+        lb.tick()
+        if drv.time() > 0.6:
+            mujoco.mj_objectVelocity(drv.model, drv.data, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)
+            samples.append(np.concatenate([vel[3:], vel[:3]]))
+    assert body >= 0
+    mean = np.mean(samples, axis=0)
+    target = np.array(xdot)
+    assert np.linalg.norm(mean - target) <= 0.05 * np.linalg.norm(target), (mean, target)
+
+
+def test_controller_does_not_import_the_simulator():
+    code = ("import sys, control.engine, control.primitives, services.controller_node as _n\n"
+            "bad = [m for m in sys.modules if m.startswith('sim_driver')]\n"
+            "assert not bad, bad\n")
+    code_no_node = code.replace(", services.controller_node as _n", "")
+    try:
+        import services.controller_node  # noqa: F401
+    except ImportError:
+        code = code_no_node
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
