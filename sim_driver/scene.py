@@ -72,7 +72,8 @@ def check_obstacles(obstacles: Sequence[Mapping[str, Any]] | None) -> tuple[dict
             raise ValueError(f"{where}: expected a map, got {ob!r}")
         unknown = set(ob) - {"type", "size", "pos", "quat"}
         if unknown:
-            raise ValueError(f"{where}: unknown keys {sorted(unknown)}; allowed: pos, quat, size, type")
+            raise ValueError(f"{where}: unknown keys {sorted(unknown)}; "
+                             "allowed: pos, quat, size, type")
         kind = ob.get("type", "box")
         if kind not in OBSTACLE_SIZES:
             raise ValueError(f"{where}.type: {kind!r} not one of {sorted(OBSTACLE_SIZES)}")
@@ -128,8 +129,8 @@ def scene_mjcf(
     weld_xml = (f'<weld name="{PAYLOAD_WELD}" body1="hand/base" body2="{OBJECT_BODY}" '
                 'relpose="0 0 0 1 0 0 0" active="false"/>') if obj else ""
     obstacle_xml = "\n".join(
-        f'  <geom name="obstacle{i}" type="{ob["type"]}" size="{f(*ob["size"])}" pos="{f(*ob["pos"])}" '
-        f'quat="{f(*ob["quat"])}" rgba="0.8 0.2 0.2 1" condim="4" '
+        f'  <geom name="obstacle{i}" type="{ob["type"]}" size="{f(*ob["size"])}" '
+        f'pos="{f(*ob["pos"])}" quat="{f(*ob["quat"])}" rgba="0.8 0.2 0.2 1" condim="4" '
         f'contype="{WORLD_CONTYPE}" conaffinity="{WORLD_CONAFFINITY}"/>'
         for i, ob in enumerate(check_obstacles(obstacles))
     )

@@ -1,5 +1,6 @@
 """The primitives served by the controller, by name."""
 
+from control.primitives.baseline import baseline_pick_and_place
 from control.primitives.basic import hand, move
 from control.primitives.grasping import grasp
 from control.primitives.landing import land
@@ -17,4 +18,5 @@ PRIMITIVES = {
     "transport": transport,
     "release": release,
     "pick_and_place": pick_and_place,
+    "baseline_pick_and_place": baseline_pick_and_place,
 }

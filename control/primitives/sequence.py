@@ -68,7 +68,7 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
 
 @dataclass(frozen=True)
 class PickPlaceParams:
-    grasp_mode: str = param("envelop", choices=("pinch", "envelop"), doc="grasp used")
+    grasp_mode: str = param("pinch", choices=("pinch", "envelop"), doc="grasp used")
     destination: tuple = param((0.0, 0.0, 0.0), -2.0, 2.0, "palm position to carry to; all zero = offset", size=3)
     offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "carry by this when destination is zero [m]", size=3)
     lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")

@@ -347,7 +347,9 @@ class BarrettDriver(Driver):
 
     def _zero_if_needed(self, pucks: PuckBus, cts: list[int]) -> None:
         cfg = self.config
-        zero = pucks.get(pr.SAFETY_NODE, pr.SafetyProp.ZERO, cfg.configure_timeout)
+        zero = pucks.require(
+            [pr.SAFETY_NODE], pr.SafetyProp.ZERO, cfg.configure_timeout, describe_node
+        )[pr.SAFETY_NODE]
         if zero == 1:
             return
         if not cfg.zero_at_home:
@@ -391,7 +393,7 @@ class BarrettDriver(Driver):
             return (("hand_p", "hand_sg", "hand_mode")[slot],)
         if slot > 3:
             return ()
-        out = ("accel",) if cfg.ft_accel else ()
+        out: tuple[str, ...] = ("accel",) if cfg.ft_accel else ()
         if (k // cfg.hand_every) % cfg.safety_every == 0:
             out += ("safety",)
         return out

@@ -17,6 +17,7 @@ from drivers.barrett.can_bus import (
     pack_frame,
     unpack_frame,
 )
+from drivers.barrett.errors import CanBusError
 from hal.errors import ConfigurationError, MessageError
 
 FAST = settings(max_examples=80, deadline=None)
@@ -186,3 +187,53 @@ def test_interface_that_is_not_can_or_is_down(tmp_path: Path) -> None:
 def test_socketcan_open_of_a_missing_interface_fails_fast() -> None:
     with pytest.raises(ConfigurationError, match="nonexistent0.*can_interface"):
         SocketCanBus.open("nonexistent0")
+
+
+def test_socketcan_open_past_the_checks_still_fails_as_configuration(tmp_path: Path) -> None:
+    # sysfs says "CAN and up", but the kernel has no such interface (or no CAN at all).
+    fake_iface(tmp_path, "vcanfake9", 280, 0x1)
+    with pytest.raises(ConfigurationError, match="vcanfake9"):
+        SocketCanBus.open("vcanfake9", tmp_path)
+
+
+class FakeSocket:
+    """Stands in for a bound CAN_RAW socket."""
+
+    def __init__(self, incoming: list[bytes]) -> None:
+        self.incoming = incoming
+        self.sent: list[bytes] = []
+        self.timeouts: list[float] = []
+        self.fail_send = False
+
+    def settimeout(self, t: float) -> None:
+        self.timeouts.append(t)
+
+    def recv(self, n: int) -> bytes:
+        if not self.incoming:
+            raise TimeoutError
+        return self.incoming.pop(0)
+
+    def send(self, raw: bytes) -> int:
+        if self.fail_send:
+            raise OSError(105, "No buffer space available")
+        self.sent.append(raw)
+        return len(raw)
+
+    def close(self) -> None:
+        pass
+
+
+def test_socketcan_send_and_recv_use_struct_can_frame() -> None:
+    reply = CanFrame(0x466, bytes([0x88, 0, 2, 0, 0, 0]))
+    error = bytearray(pack_frame(CanFrame(0x1, b"")))
+    error[0:4] = (0x20000001).to_bytes(4, "little")
+    sock = FakeSocket([bytes(error), pack_frame(reply)])
+    bus = SocketCanBus(sock, "can9")  # type: ignore[arg-type]
+    bus.send(CanFrame(0x404, bytes([48])))
+    assert sock.sent == [pack_frame(CanFrame(0x404, bytes([48])))]
+    assert bus.recv(0.01) == reply  # the error frame before it is skipped
+    assert bus.recv(0.01) is None  # then nothing within the timeout
+    assert all(0 <= t <= 0.01 for t in sock.timeouts)
+    sock.fail_send = True
+    with pytest.raises(CanBusError, match="can9: send of id 0x003 failed"):
+        bus.send(CanFrame(0x3, b"\x05"))

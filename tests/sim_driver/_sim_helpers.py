@@ -89,7 +89,8 @@ def body_point(driver: SimDriver, body: str, local: np.ndarray) -> np.ndarray:
 def contacts(driver: SimDriver) -> list[tuple[str, str, float]]:
     """Active contacts as (geom1, geom2, distance)."""
     m, d = driver.model, driver.data
-    return [(m.geom(c.geom1).name, m.geom(c.geom2).name, float(c.dist)) for c in d.contact[: d.ncon]]
+    return [(m.geom(c.geom1).name, m.geom(c.geom2).name, float(c.dist))
+            for c in d.contact[: d.ncon]]
 
 
 def quat_angle_deg(q1: np.ndarray, q2: np.ndarray) -> float:

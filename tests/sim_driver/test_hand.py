@@ -9,8 +9,8 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
 from _sim_helpers import ArmHold, body_point, contacts, cycles, hand_cmd, make_driver, site_in_palm
+
 from hal.hand import BH280_GEOMETRY, BH280_RANGES, FingerStatus
 from sim_driver.driver import READY_HAND, SimDriver
 
@@ -39,10 +39,12 @@ def _blocked_driver() -> SimDriver:
     """Ready pose, an obstacle where F3's inner-link midpoint is at inner = 1.1 rad."""
     mid = _f3_inner_midpoint(1.1)
     # thin across the finger's path, wide along the joint axis (world y at the ready pose)
-    return make_driver(obstacles=[{"type": "box", "size": [0.004, 0.015, 0.004], "pos": mid.tolist()}])
+    box = {"type": "box", "size": [0.004, 0.015, 0.004], "pos": mid.tolist()}
+    return make_driver(obstacles=[box])
 
 
-def _open_to(d: SimDriver, hold: ArmHold, inner: float, spread: float = SPREAD, s: float = 0.4) -> None:
+def _open_to(d: SimDriver, hold: ArmHold, inner: float, spread: float = SPREAD,
+             s: float = 0.4) -> None:
     d.hand.command(hand_cmd(inner, spread))
     hold.run(cycles(s, d))
     st = d.read().hand
@@ -143,7 +145,8 @@ def test_spread_moves_f1_and_f2_symmetrically() -> None:
         # mirror images about the palm's xz plane: same x and z, opposite y
         worst_tip = max(worst_tip, float(np.max(np.abs(p1 - p2 * np.array([1, -1, 1])))))
         spreads.append(d.read().hand.spread)
-    print(f"spread joints differ by <= {worst_q:.2e} rad, tips mirror within {worst_tip * 1e3:.3f} mm")
+    print(f"spread joints differ by <= {worst_q:.2e} rad, "
+          f"tips mirror within {worst_tip * 1e3:.3f} mm")
     # the equality coupling is soft: 0.1 deg while moving at 4.3 rad/s, like gear backlash
     assert worst_q < math.radians(0.2)
     assert worst_tip < 0.5e-3

@@ -1,0 +1,72 @@
+"""The geometric baseline the paper contrasts with (section 1, Fig. 3): go to the
+perceived grasp pose with the fingertips kept clear of the table, close the
+fingers by position control, lift, carry, lower to the perceived surface and
+open. No landing, no force compliance. Same pre-shape and launch pose as the
+compliant sequence, so the two differ only in the use of contact."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from control.engine import Action, Context, Outcome
+from control.params import param, parse
+from control.primitives.common import Prim, all_settled, finger_cmd, move_to_pose
+from control.primitives.preshape import choose_preshape, launch_pose
+from control.primitives.sequence import _need_perception
+from control.primitives.transport import LiftParams, lifting
+
+
+@dataclass(frozen=True)
+class BaselineParams:
+    clearance: float = param(0.01, 0.0, 0.1, "fingertips kept this far above the perceived surface [m]")
+    close_inner: float = param(2.0, 0.5, 2.4, "position the fingers close to [rad]")
+    finger_torque: float = param(1.5, 0.1, 1.8, "finger torque limit [N m]")
+    offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "carry by this [m]", size=3)
+    lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")
+
+
+def baseline_pick_and_place(ctx: Context, raw: dict) -> Prim:
+    p = parse(BaselineParams, raw)
+    _need_perception(ctx)
+    state = yield Action()
+    per = ctx.perception
+    assert per is not None
+    pre = choose_preshape(per["extent"])
+    centre = per["pos"] + per["rot"] @ (0.5 * per["com"])
+    n = per["surface_normal"]
+    # the grasp pose: as low as the planner allows, fingertips `clearance` above the table
+    pos, rot = launch_pose(centre, per["rot"], per["surface_point"], n, pre, p.clearance,
+                           current_x=ctx.robot.palm_pose().rot[:, 0])
+    hand = finger_cmd((pre.inner,) * 3, pre.spread, 1.5, 1.0)
+    ok = yield from move_to_pose(ctx, pos + n * 0.08, rot, speed=0.12, hand=hand, first=state, tol=0.01)
+    if ok:
+        ok = yield from move_to_pose(ctx, pos, rot, speed=0.06)
+    if not ok:
+        return Outcome(False, "approach", "could not reach the grasp pose", {})
+    state = yield Action(xdot=np.zeros(6), hand=finger_cmd((p.close_inner,) * 3, pre.spread, 1.0, p.finger_torque))
+    t0 = state.robot.t
+    while state.robot.t - t0 < 0.1 or not all_settled(state):
+        if state.robot.t - t0 > 6:
+            break
+        state = yield Action(xdot=np.zeros(6))
+    metrics: dict = {"final_inner": state.robot.hand.inner.tolist()}
+    out = yield from lifting(ctx, LiftParams(height=p.lift_height), state)
+    metrics.update(out.metrics)
+    if not out.success:
+        return Outcome(False, "lift", out.reason, metrics)
+    state = yield Action(xdot=np.zeros(6))
+    pose = ctx.robot.palm_pose()
+    ok = yield from move_to_pose(ctx, pose.pos + np.array(p.offset), pose.rot, speed=0.1, first=state)
+    pose = ctx.robot.palm_pose()
+    ok = yield from move_to_pose(ctx, pose.pos - n * p.lift_height, pose.rot, speed=0.05)
+    state = yield Action(xdot=np.zeros(6), hand=finger_cmd((pre.inner,) * 3, pre.spread, 1.0, 1.0))
+    t0 = state.robot.t
+    while state.robot.t - t0 < 0.1 or not all_settled(state):
+        if state.robot.t - t0 > 4:
+            break
+        state = yield Action(xdot=np.zeros(6))
+    pose = ctx.robot.palm_pose()
+    yield from move_to_pose(ctx, pose.pos + n * 0.1, pose.rot, speed=0.08, first=state)
+    return Outcome(True, "done", "", metrics)

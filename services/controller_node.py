@@ -1,0 +1,354 @@
+"""The controller process: the engine stepped on every state, primitives as queryables.
+
+On each state message it publishes ``engine.step(state)`` on ``command`` from
+the subscriber callback (short: in lockstep the driver waits for it). A
+primitive request starts a goal at once (a second one gets ``busy``), arms an
+IDLE driver, and is answered when the goal ends, from a waiter thread that
+keeps the query. If the driver disappears (liveliness, or no state for
+`driver_lost_ms`) the goal is aborted and the caller gets a ``driver_lost``
+error reply.
+
+Run: ``python -m services.controller_node --json '{"robot": "wam0", ...}'``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgpack
+import zenoh
+
+from control.engine import Engine, EngineError
+from control.perception import parse_perception
+from hal.errors import MessageError
+from hal.messages import Mode, StateMsg, decode_reply, decode_state, encode_command, unpack
+from services.configs import ConfigError, from_dict, load_json_arg
+from services.keys import Keys
+from services.replies import (
+    MSGPACK,
+    RequestError,
+    finish,
+    get_str,
+    looks_json,
+    only_keys,
+    parse_request,
+    payload_of,
+    serve,
+)
+from services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, open_session
+
+log = logging.getLogger("grasp.controller")
+
+EXIT_CONFIG = 2
+DRIVER_LOST = "driver lost"
+SHUTDOWN = "controller shutting down"
+SUPERVISOR_LOST = "supervisor lost"
+
+
+@dataclass(frozen=True)
+class ControllerNodeConfig:
+    """Attributes:
+        robot: robot id.
+        primitives: ``module:ATTRIBUTE`` of the primitive registry (name -> function).
+        dt: control period the engine integrates with [s] (the driver's).
+        driver_lost_ms: no state this long during a goal aborts it [ms].
+        arm_timeout_s: how long to wait for the driver to arm [s].
+        supervised: exit when the parent supervisor disappears.
+        zenoh: how to join the network.
+    """
+
+    robot: str = "wam0"
+    primitives: str = "control.primitives:PRIMITIVES"
+    dt: float = 0.002
+    driver_lost_ms: float = 100.0
+    arm_timeout_s: float = 2.0
+    supervised: bool = False
+    zenoh: ZenohConfig = field(default_factory=lambda: ZenohConfig(
+        mode="peer", listen=("tcp/127.0.0.1:0",), connect=(DEFAULT_ENDPOINT,)))
+
+    def __post_init__(self) -> None:
+        Keys(self.robot)
+        if not isinstance(self.primitives, str) or ":" not in self.primitives:
+            raise ValueError(f"primitives: expected 'module:ATTRIBUTE', got {self.primitives!r}")
+        for name, lo, hi in (("dt", 1e-4, 0.1), ("driver_lost_ms", 5.0, 60_000.0),
+                             ("arm_timeout_s", 0.05, 60.0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or not lo <= v <= hi:
+                raise ValueError(f"{name}: expected a number in [{lo}, {hi}], got {v!r}")
+
+
+def load_registry(spec: str) -> dict[str, Any]:
+    module_name, _, attr = spec.partition(":")
+    try:
+        registry = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ConfigError(f"primitives: cannot load {spec!r} ({exc})") from None
+    if not isinstance(registry, dict) or not registry:
+        raise ConfigError(f"primitives: {spec!r} is not a non-empty map of name -> primitive")
+    return dict(registry)
+
+
+class ControllerNode:
+    def __init__(self, config: ControllerNodeConfig, engine: Engine, stop: threading.Event) -> None:
+        self.config = config
+        self.keys = Keys(config.robot)
+        self.engine = engine
+        self.stop = stop
+        self.lock = threading.Lock()  # engine.step / start / abort never overlap
+        self.last_state: StateMsg | None = None
+        self.last_state_at = 0.0
+        self.bad_states = 0
+        self.step_errors = 0
+        self.perception_msg: dict[str, Any] | None = None
+        self._waiters: list[threading.Thread] = []
+        self._ppid = os.getppid()
+        self._driver_seen = False
+        self._supervisor_seen = False
+
+    # ------------------------------------------------------------- the tick
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        t = time.monotonic()
+        try:
+            state = decode_state(sample.payload.to_bytes())
+        except MessageError as exc:
+            self.bad_states += 1
+            if self.bad_states < 5:
+                log.warning("bad state dropped: %s", exc)
+            return
+        try:
+            with self.lock:
+                cmd = self.engine.step(state)
+        except Exception as exc:  # no command: the driver's watchdog holds
+            self.step_errors += 1
+            log.exception("engine.step failed")
+            self._abort(f"controller error: {type(exc).__name__}: {exc}")
+            return
+        self.cmd_pub.put(encode_command(cmd))
+        self.last_state, self.last_state_at = state, t
+
+    def _abort(self, reason: str) -> None:
+        if not self.engine.busy:
+            return
+        log.warning("aborting the goal: %s", reason)
+        with self.lock:
+            self.engine.abort(reason)
+
+    # ------------------------------------------------------------ requests
+
+    def _on_primitive(self, query: zenoh.Query) -> None:
+        name = str(query.key_expr).rsplit("/", 1)[-1]
+        as_json = looks_json(payload_of(query))
+        try:
+            request, as_json = parse_request(query, f"primitive/{name}")
+            age_ms = (time.monotonic() - self.last_state_at) * 1e3
+            if self.last_state is not None and age_ms > self.config.driver_lost_ms:
+                raise RequestError("not_ready", f"no state from the driver for {age_ms:.0f} ms: "
+                                                "is it running?")
+            with self.lock:
+                goal_id = self.engine.start(name, request)
+        except RequestError as exc:
+            finish(query, exc, as_json)
+            return
+        except EngineError as exc:
+            finish(query, RequestError(exc.code, exc.message), as_json)
+            return
+        except Exception as exc:
+            log.exception("start %s failed", name)
+            finish(query, RequestError("internal", f"{name}: {type(exc).__name__}: {exc}"), as_json)
+            return
+        log.info("goal %s: %s started", goal_id, name)
+        t = threading.Thread(target=self._wait_goal, args=(query, goal_id, as_json),
+                             name=f"goal-{goal_id}", daemon=True)
+        self._waiters = [w for w in self._waiters if w.is_alive()] + [t]
+        t.start()
+
+    def _wait_goal(self, query: zenoh.Query, goal_id: str, as_json: bool) -> None:
+        state = self.last_state
+        if state is not None and state.mode == Mode.IDLE:
+            err = self._arm_driver()
+            if err is not None:
+                self._abort(f"arm failed: {err}")
+                finish(query, RequestError("not_ready", f"cannot arm the driver: {err}",
+                                           goal_id=goal_id), as_json)
+                return
+        while (result := self.engine.result(goal_id)) is None:
+            time.sleep(0.005)
+        log.info("goal %s: %s %s %s", goal_id, result.get("stage"),
+                 "succeeded" if result.get("success") else "failed", result.get("reason", ""))
+        reason = str(result.get("reason", ""))
+        for prefix, code in ((DRIVER_LOST, "driver_lost"), (SHUTDOWN, "shutdown"),
+                             (SUPERVISOR_LOST, "supervisor_lost")):
+            if result.get("stage") == "aborted" and reason.startswith(prefix):
+                finish(query, RequestError(code, reason, result=result, goal_id=goal_id), as_json)
+                return
+        finish(query, result, as_json)
+
+    def _arm_driver(self) -> str | None:
+        """Arm the driver; None when it is ACTIVE, else why not."""
+        try:
+            replies = list(self.session.get(self.keys.arm, payload=msgpack.packb({}),
+                                            timeout=self.config.arm_timeout_s))
+        except Exception as exc:
+            return f"{type(exc).__name__}: {exc}"
+        if not replies:
+            return "the driver does not answer (is it running?)"
+        r = replies[0]
+        if r.ok is not None:
+            return None
+        payload = r.err.payload.to_bytes()
+        if payload == b"Timeout":
+            return f"no answer within {self.config.arm_timeout_s:g} s"
+        try:
+            return str(decode_reply(payload).get("message", payload))
+        except MessageError:
+            return payload[:200].decode("utf-8", "replace")
+
+    def _cancel(self, req: dict[str, Any]) -> dict[str, Any]:
+        only_keys(req, {"reason"}, "cancel")
+        reason = get_str(req, "reason", "cancel") or "cancelled by request"
+        return {"cancelled": self.engine.cancel(reason)}
+
+    def _on_series(self, query: zenoh.Query) -> None:
+        goal_id = str(query.key_expr).rsplit("/", 1)[-1]
+
+        def handler(req: dict[str, Any]) -> dict[str, Any]:
+            only_keys(req, set(), "series")
+            series = self.engine.series(goal_id)
+            if series is None:
+                raise RequestError("not_found", f"series: no finished goal {goal_id!r} (the newest 20 are kept)")
+            return {"goal_id": goal_id, "series": series}
+        serve(query, "series", handler)
+
+    def _perception(self, req: dict[str, Any]) -> dict[str, Any]:
+        only_keys(req, set(), "perception")
+        if self.perception_msg is None:
+            raise RequestError("no_perception", "no perceived scene yet (reset a trial: sim/reset)")
+        return self.perception_msg
+
+    def _on_perception(self, sample: zenoh.Sample) -> None:
+        try:
+            self._set_perception(unpack(sample.payload.to_bytes(), "perception"))
+        except (MessageError, ValueError) as exc:
+            log.warning("bad perception message ignored: %s", exc)
+
+    def _set_perception(self, msg: dict[str, Any]) -> None:
+        parsed = parse_perception(msg)
+        with self.lock:
+            self.engine.perception = parsed
+        self.perception_msg = msg
+        log.info("perception: %s at %s", msg.get("object"), msg.get("perceived", {}).get("pos"))
+
+    def _fetch_perception(self) -> None:
+        """A restarted controller takes the driver's copy of the latest scene."""
+        try:
+            for r in self.session.get(self.keys.driver_perception, timeout=2.0):
+                if r.ok is not None and self.perception_msg is None:
+                    msg = decode_reply(r.ok.payload.to_bytes())
+                    msg.pop("ok", None)
+                    self._set_perception(msg)
+        except Exception as exc:
+            log.info("no perception from the driver yet (%s)", exc)
+
+    def _on_driver(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._driver_seen = True
+        elif self._driver_seen:
+            self._abort(f"{DRIVER_LOST} (its liveliness token vanished)")
+
+    def _on_supervisor(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._supervisor_seen = True
+        elif self._supervisor_seen:
+            self._orphaned("liveliness token vanished")
+
+    def _orphaned(self, how: str) -> None:
+        log.error("%s (%s): stopping", SUPERVISOR_LOST, how)
+        self._abort(f"{SUPERVISOR_LOST} ({how})")
+        self.stop.set()
+
+    # ------------------------------------------------------------- the loop
+
+    def run(self, session: zenoh.Session) -> None:
+        self.session = session
+        k = self.keys
+        self.cmd_pub = session.declare_publisher(
+            k.command, encoding=MSGPACK, express=True, priority=zenoh.Priority.REAL_TIME,
+            congestion_control=zenoh.CongestionControl.DROP)
+        self._decl: list[Any] = [
+            session.declare_subscriber(k.state, self._on_state),
+            session.declare_subscriber(k.perception, self._on_perception),
+            session.declare_queryable(k.primitive_any, self._on_primitive, complete=True),
+            session.declare_queryable(k.cancel, lambda q: serve(q, "cancel", self._cancel), complete=True),
+            session.declare_queryable(k.series_any, self._on_series, complete=True),
+            session.declare_queryable(k.perception, lambda q: serve(q, "perception", self._perception),
+                                      complete=True),
+            session.liveliness().declare_subscriber(k.alive("driver"), self._on_driver, history=True),
+        ]
+        if self.config.supervised:
+            self._decl.append(session.liveliness().declare_subscriber(
+                k.alive("supervisor"), self._on_supervisor, history=True))
+        threading.Thread(target=self._fetch_perception, daemon=True).start()
+        self._decl.append(session.liveliness().declare_token(k.alive("controller")))
+        log.info("controller ready: robot %s, primitives %s", self.config.robot,
+                 sorted(self.engine.primitives))
+        lost_s = self.config.driver_lost_ms / 1e3
+        while not self.stop.wait(0.005):
+            if self.engine.busy and self.last_state_at and time.monotonic() - self.last_state_at > lost_s:
+                self._abort(f"{DRIVER_LOST}: no state for {self.config.driver_lost_ms:.0f} ms")
+            if self.config.supervised and os.getppid() != self._ppid:
+                self._orphaned("parent exited")
+        self._abort(SHUTDOWN)
+        for w in self._waiters:
+            w.join(timeout=1.0)
+
+
+def main(config: ControllerNodeConfig, stop: threading.Event | None = None) -> int:
+    stop = stop or threading.Event()
+    try:
+        registry = load_registry(config.primitives)
+    except ConfigError as exc:
+        print(f"grasp-hal controller: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    engine = Engine(primitives=registry, dt=config.dt)
+    with open_session(config.zenoh) as session:
+        ControllerNode(config, engine, stop).run(session)
+    log.info("controller stopped")
+    return 0
+
+
+def entry(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m services.controller_node", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", default="{}", help="ControllerNodeConfig as JSON, or @FILE")
+    ap.add_argument("--log", default="INFO")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=args.log.upper(), stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        config = from_dict(ControllerNodeConfig, load_json_arg(args.json, "--json"), "controller")
+    except ConfigError as exc:
+        print(f"grasp-hal controller: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    stop = threading.Event()
+
+    def handler(signum: int, _frame: Any) -> None:
+        stop.set()
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+    return main(config, stop)
+
+
+if __name__ == "__main__":
+    sys.exit(entry())

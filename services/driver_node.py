@@ -1,0 +1,468 @@
+"""The driver process: one HAL driver, its control loop and its queryables.
+
+Every control tick it applies the newest command (through `DriverCore`'s
+limits and watchdog), cycles the driver and publishes the state. Zenoh
+callbacks only decode and queue; the driver is touched by the loop thread
+alone, which also answers the queued requests (arm, hold, e-stop, reset).
+
+Run: ``python -m services.driver_node --json '{"driver": "sim", ...}'``.
+Exit codes: 0 clean stop, 2 bad config, 3 the driver could not be configured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+import queue
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgpack
+import numpy as np
+import zenoh
+
+from hal.driver import Driver, create_driver
+from hal.errors import ConfigurationError, MessageError
+from hal.messages import CommandMsg, Mode, decode_command, encode_state
+from services.configs import ConfigError, from_dict, load_json_arg
+from services.driver_core import CLOCKS, CoreConfig, DriverCore
+from services.keys import Keys
+from services.replies import (
+    MSGPACK,
+    RequestError,
+    finish,
+    get_bool,
+    get_int,
+    get_str,
+    looks_json,
+    only_keys,
+    parse_request,
+    payload_of,
+)
+from services.safety import SafetyLimits
+from services.stats import Percentiles
+from services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, open_session
+
+log = logging.getLogger("grasp.driver")
+
+EXIT_CONFIG = 2
+EXIT_DRIVER = 3
+
+
+@dataclass(frozen=True)
+class DriverNodeConfig:
+    """Attributes:
+        robot: robot id (the ``grasp/<robot>/`` prefix).
+        driver: registered HAL driver name (``sim``, ``barrett``).
+        driver_config: keyword config of the driver (e.g. the sim's ``object``).
+        clock: ``realtime`` (wall-clock ticks) or ``lockstep`` (wait for each command).
+        watchdog_ms: longest time without a fresh command while ACTIVE [ms].
+        lockstep_wait_s: longest wait for the command answering a state (lockstep) [s].
+        force_limit_n: wrist force magnitude that forces HOLD [N].
+        position_tolerance: joint range overshoot that forces HOLD [rad].
+        supervised: HOLD, then exit, when the parent supervisor disappears.
+        orphan_grace_s: time in HOLD before exiting once orphaned [s].
+        zenoh: how to join the network.
+    """
+
+    robot: str = "wam0"
+    driver: str = "sim"
+    driver_config: dict[str, Any] = field(default_factory=dict)
+    clock: str = "realtime"
+    watchdog_ms: float = 10.0
+    lockstep_wait_s: float = 0.5
+    force_limit_n: float = 80.0
+    position_tolerance: float = 0.05
+    supervised: bool = False
+    orphan_grace_s: float = 1.0
+    zenoh: ZenohConfig = field(default_factory=lambda: ZenohConfig(
+        mode="peer", listen=("tcp/127.0.0.1:0",), connect=(DEFAULT_ENDPOINT,)))
+
+    def __post_init__(self) -> None:
+        Keys(self.robot)
+        if self.clock not in CLOCKS:
+            raise ValueError(f"clock: {self.clock!r} is not one of {list(CLOCKS)}")
+        if not isinstance(self.driver_config, dict):
+            raise ValueError("driver_config: expected a map of the driver's keyword arguments")
+        for name, lo, hi in (("watchdog_ms", 1.0, 10_000.0), ("lockstep_wait_s", 0.001, 60.0),
+                             ("force_limit_n", 1.0, 10_000.0), ("position_tolerance", 0.0, 1.0),
+                             ("orphan_grace_s", 0.0, 60.0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or not lo <= v <= hi:
+                raise ValueError(f"{name}: expected a number in [{lo}, {hi}], got {v!r}")
+
+
+class DriverNode:
+    """The loop and the Zenoh side of one driver."""
+
+    def __init__(self, config: DriverNodeConfig, driver: Driver, stop: threading.Event) -> None:
+        self.config = config
+        self.keys = Keys(config.robot)
+        self.driver = driver
+        self.stop = stop
+        self.period = float(driver.control_period)
+        limits = SafetyLimits(force_limit=config.force_limit_n,
+                              position_tolerance=config.position_tolerance)
+        self.core = DriverCore(driver, CoreConfig(clock=config.clock, control_period=self.period,
+                                                  watchdog=config.watchdog_ms / 1e3, limits=limits))
+        self.requests: queue.SimpleQueue[tuple[str, Any, dict[str, Any], bool]] = queue.SimpleQueue()
+        self.wake = threading.Event()
+        self._lock = threading.Lock()
+        self._newest: CommandMsg | None = None
+        self._published = -1  # seq of the last state published
+        self.dropped = 0
+        self.future = 0
+        self.last_drop = ""
+        self.overruns = 0
+        self.lockstep_missed = 0
+        self.latency = Percentiles()  # state publish -> command arrival [s]
+        self.tick_time = Percentiles()  # one tick's work [s]
+        self._ring = 4096
+        self._pub_seq = np.full(self._ring, -1, dtype=np.int64)
+        self._pub_t = np.zeros(self._ring)
+        self.perception: dict[str, Any] | None = None
+        self._ppid = os.getppid()
+        self._orphan_at: float | None = None
+        self._supervisor_seen = False
+
+    # -------------------------------------------------------- zenoh callbacks
+
+    def _on_command(self, sample: zenoh.Sample) -> None:
+        t = time.monotonic()
+        try:
+            cmd = decode_command(sample.payload.to_bytes())
+        except MessageError as exc:
+            self.dropped += 1
+            self.last_drop = str(exc)
+            return
+        if cmd.seq > self._published:
+            self.future += 1  # answers a state never published: a rogue or confused sender
+            self.last_drop = f"command.seq {cmd.seq} answers no published state (last {self._published})"
+            return
+        i = cmd.seq % self._ring
+        with self._lock:
+            if self._newest is None or cmd.seq > self._newest.seq:
+                self._newest = cmd
+                if self._pub_seq[i] == cmd.seq:
+                    self.latency.add(t - self._pub_t[i])
+        self.wake.set()
+
+    def _on_query(self, kind: str) -> Any:
+        def handler(query: zenoh.Query) -> None:
+            try:
+                request, as_json = parse_request(query, kind)
+            except RequestError as exc:
+                finish(query, exc, looks_json(payload_of(query)))
+                return
+            self.requests.put((kind, query, request, as_json))
+            self.wake.set()
+        return handler
+
+    def _on_estop_topic(self, sample: zenoh.Sample) -> None:
+        text = sample.payload.to_bytes()[:200].decode("utf-8", "replace")
+        self.requests.put(("estop_topic", None, {"reason": text}, False))
+        self.wake.set()
+
+    def _on_supervisor(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._supervisor_seen = True
+        elif self._supervisor_seen:
+            self.requests.put(("parent_lost", None, {"reason": "supervisor lost (liveliness)"}, False))
+            self.wake.set()
+
+    # ------------------------------------------------------------- requests
+
+    def _handle_requests(self) -> None:
+        while True:
+            try:
+                kind, query, request, as_json = self.requests.get_nowait()
+            except queue.Empty:
+                return
+            t0 = time.monotonic()
+            try:
+                body: dict[str, Any] | RequestError = self._handle(kind, request)
+            except RequestError as exc:
+                body = exc
+            except Exception as exc:  # a bug must not stop the loop
+                log.exception("request %s failed", kind)
+                body = RequestError("internal", f"{kind}: {type(exc).__name__}: {exc}")
+            if query is not None:
+                finish(query, body, as_json)
+            if time.monotonic() - t0 > self.period:
+                self._deadline = time.monotonic()  # a long request (reset) is not an overrun
+
+    def _handle(self, kind: str, req: dict[str, Any]) -> dict[str, Any]:
+        core = self.core
+        now = time.monotonic()
+        if kind == "arm":
+            only_keys(req, {"release"}, "arm")
+            release = get_bool(req, "release", "arm")
+            return core.arm(release=release, now=now)
+        if kind == "hold":
+            only_keys(req, {"reason"}, "hold")
+            return core.hold("hold requested: " + (get_str(req, "reason", "hold") or "no reason given"))
+        if kind == "estop":
+            only_keys(req, {"release", "reason"}, "estop")
+            if get_bool(req, "release", "estop"):
+                return {"by": "driver", **core.release()}
+            reason = get_str(req, "reason", "estop") or "requested"
+            return {"by": "driver", **core.estop(f"e-stop: {reason}")}
+        if kind == "estop_topic":
+            core.estop(f"e-stop (topic): {req.get('reason') or 'requested'}")
+            return {}
+        if kind == "parent_lost":
+            self._orphaned(req["reason"])
+            return {}
+        if kind == "status":
+            only_keys(req, {"reset_stats"}, "status")
+            if get_bool(req, "reset_stats", "status"):
+                self._reset_stats()
+            return self.status()
+        if kind == "perception":
+            only_keys(req, set(), "driver/perception")
+            if self.perception is None:
+                raise RequestError("no_perception", "no trial has been reset yet (sim/reset)")
+            return self.perception
+        if kind == "reset":
+            return self._reset(req)
+        if kind == "fault":
+            return self._fault(req)
+        if kind == "object_pose":
+            only_keys(req, set(), "sim/object_pose")
+            pose = getattr(self.driver, "object_pose", None)
+            if pose is None:
+                raise RequestError("unsupported", "sim/object_pose: not a simulated driver")
+            try:
+                pos, quat = pose()
+            except ConfigurationError as exc:
+                raise RequestError("no_object", str(exc)) from None
+            return {"pos": pos, "quat": quat, "frame": "robot base (DH frame 0)"}
+        raise RequestError("internal", f"unknown request kind {kind!r}")
+
+    def _reset(self, req: dict[str, Any]) -> dict[str, Any]:
+        only_keys(req, {"object", "seed", "perception_error", "position", "yaw"}, "sim/reset")
+        kwargs: dict[str, Any] = {"seed": get_int(req, "seed", "sim/reset", 0)}
+        if "object" in req:
+            if not isinstance(req["object"], (str, dict)):
+                raise RequestError("bad_request", "sim/reset.object: expected a library name or a spec map")
+            kwargs["object"] = req["object"]
+        if "perception_error" in req:
+            if req["perception_error"] is not None and not isinstance(req["perception_error"], dict):
+                raise RequestError("bad_request", "sim/reset.perception_error: expected a map")
+            kwargs["perception_error"] = req["perception_error"]
+        if "position" in req:
+            p = req["position"]
+            if not (isinstance(p, list) and len(p) == 2 and all(_finite(x) for x in p)):
+                raise RequestError("bad_request", "sim/reset.position: expected [x, y], finite numbers [m]")
+            kwargs["position"] = (float(p[0]), float(p[1]))
+        if "yaw" in req:
+            if not _finite(req["yaw"]):
+                raise RequestError("bad_request", "sim/reset.yaw: expected a finite number [rad]")
+            kwargs["yaw"] = float(req["yaw"])
+        trial = self.core.reset_trial(**kwargs)
+        self.perception = {k: trial[k] for k in ("perceived", "surface", "spec", "object")}
+        self.perception["frame"] = trial.get("frame", "")
+        self.perception_pub.put(msgpack.packb(self.perception, use_bin_type=True))
+        return {**trial, "mode": self.core.mode.value}
+
+    def _fault(self, req: dict[str, Any]) -> dict[str, Any]:
+        only_keys(req, {"name", "value"}, "sim/fault")
+        fn = getattr(self.driver, "inject_fault", None)
+        if fn is None:
+            raise RequestError("unsupported", "sim/fault: not a simulated driver")
+        name = get_str(req, "name", "sim/fault")
+        value = req.get("value", True)
+        if value is not None and (isinstance(value, float) or not isinstance(value, (bool, int))):
+            raise RequestError("bad_request", "sim/fault.value: expected true, a finger index or null")
+        try:
+            fn(name, value)
+        except ValueError as exc:
+            raise RequestError("bad_request", str(exc)) from None
+        return {"fault": name, "value": value}
+
+    # ------------------------------------------------------------- parent
+
+    def _check_parent(self) -> None:
+        if self.config.supervised and self._orphan_at is None and os.getppid() != self._ppid:
+            self._orphaned("supervisor lost (parent exited)")
+
+    def _orphaned(self, reason: str) -> None:
+        if not self.config.supervised or self._orphan_at is not None:
+            return
+        log.error("%s: holding, then exiting in %.1f s", reason, self.config.orphan_grace_s)
+        self.core.hold(reason)
+        self._orphan_at = time.monotonic() + self.config.orphan_grace_s
+
+    # ------------------------------------------------------------- the loop
+
+    def run(self, session: zenoh.Session) -> None:
+        k = self.keys
+        self.state_pub = session.declare_publisher(
+            k.state, encoding=MSGPACK, express=True, priority=zenoh.Priority.REAL_TIME,
+            congestion_control=zenoh.CongestionControl.DROP)
+        self.perception_pub = session.declare_publisher(k.perception, encoding=MSGPACK)
+        # keep every declaration referenced: a dropped token is undeclared
+        self._decl: list[Any] = [
+            session.declare_subscriber(k.command, self._on_command),
+            session.declare_subscriber(k.estop, self._on_estop_topic),
+        ]
+        served = [("arm", k.arm), ("hold", k.hold), ("estop", k.estop),
+                  ("status", k.driver_status), ("perception", k.driver_perception)]
+        if hasattr(self.driver, "reset_trial"):
+            served += [("reset", k.sim_reset), ("fault", k.sim_fault), ("object_pose", k.sim_object_pose)]
+        for kind, key in served:
+            self._decl.append(session.declare_queryable(key, self._on_query(kind), complete=True))
+        if self.config.supervised:
+            self._decl.append(session.liveliness().declare_subscriber(
+                k.alive("supervisor"), self._on_supervisor, history=True))
+        self._decl.append(session.liveliness().declare_token(k.alive("driver")))
+        log.info("driver %s ready: robot %s, clock %s, period %.1f ms",
+                 self.config.driver, self.config.robot, self.config.clock, self.period * 1e3)
+        self._deadline = time.monotonic()
+        while not self.stop.is_set():
+            if self._orphan_at is not None and time.monotonic() > self._orphan_at:
+                log.error("orphaned: exiting")
+                break
+            self._tick()
+            self._wait()
+
+    def _tick(self) -> None:
+        t0 = time.monotonic()
+        self._handle_requests()
+        self._check_parent()
+        with self._lock:
+            cmd = self._newest
+        state = self.core.tick(cmd, time.monotonic())
+        payload = encode_state(state)
+        i = state.seq % self._ring
+        self._published = state.seq
+        self._pub_seq[i], self._pub_t[i] = state.seq, time.monotonic()
+        self.state_pub.put(payload)
+        self.tick_time.add(time.monotonic() - t0)
+
+    def _wait(self) -> None:
+        """Until the next tick: the wall-clock deadline, or (lockstep, ACTIVE) the
+        command answering the state just published. Requests are served meanwhile."""
+        lockstep = self.config.clock == "lockstep" and self.core.mode == Mode.ACTIVE
+        now = time.monotonic()
+        if lockstep:
+            until = now + self.config.lockstep_wait_s
+        else:
+            self._deadline += self.period
+            if self._deadline < now:
+                self.overruns += 1
+                if now - self._deadline > self.period:
+                    self._deadline = now  # far behind: re-anchor rather than burst
+            until = self._deadline
+        while not self.stop.is_set():
+            self._handle_requests()
+            if lockstep:
+                if self.core.mode != Mode.ACTIVE:
+                    break
+                with self._lock:
+                    if self._newest is not None and self._newest.seq >= self._published:
+                        break
+            remaining = until - time.monotonic()
+            if remaining <= 0:
+                if lockstep:
+                    self.lockstep_missed += 1
+                break
+            self.wake.wait(remaining)
+            self.wake.clear()
+        if lockstep:
+            self._deadline = time.monotonic()
+
+    # ------------------------------------------------------------ reporting
+
+    def _reset_stats(self) -> None:
+        self.latency = Percentiles()
+        self.tick_time = Percentiles()
+        self.overruns = 0
+        self.lockstep_missed = 0
+        self.core.count.missed = 0
+        self.core.count.ticks = 0
+        self.core.count.applied = 0
+
+    def status(self) -> dict[str, Any]:
+        return {
+            **self.core.status(),
+            "driver": self.config.driver, "robot": self.config.robot, "pid": os.getpid(),
+            "dropped": self.dropped, "future": self.future, "last_drop": self.last_drop,
+            "overruns": self.overruns, "lockstep_missed": self.lockstep_missed,
+            "latency_us": self.latency.summary(1e6), "tick_us": self.tick_time.summary(1e6),
+        }
+
+
+def _finite(x: Any) -> bool:
+    return not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x)
+
+
+# -------------------------------------------------------------------- main
+
+
+def build_driver(config: DriverNodeConfig) -> Driver:
+    """Create and configure the driver, or raise ConfigurationError with a clear message."""
+    try:
+        driver = create_driver(config.driver, **config.driver_config)
+    except ImportError as exc:
+        raise ConfigurationError(
+            f"driver {config.driver!r}: its module cannot be imported ({exc}); "
+            "is the package installed (pip install -e .)?"
+        ) from None
+    except TypeError as exc:
+        raise ConfigurationError(f"driver {config.driver!r}: bad driver_config ({exc})") from None
+    driver.configure()
+    return driver
+
+
+def main(config: DriverNodeConfig, stop: threading.Event | None = None) -> int:
+    stop = stop or threading.Event()
+    try:
+        driver = build_driver(config)
+    except ConfigurationError as exc:
+        print(f"grasp-hal driver: {exc}", file=sys.stderr, flush=True)
+        return EXIT_DRIVER
+    try:
+        with open_session(config.zenoh) as session:
+            node = DriverNode(config, driver, stop)
+            node.run(session)
+    finally:
+        driver.shutdown()
+    log.info("driver stopped")
+    return 0
+
+
+def _install_signals(stop: threading.Event) -> None:
+    def handler(signum: int, _frame: Any) -> None:
+        stop.set()
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
+def entry(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m services.driver_node", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", default="{}", help="DriverNodeConfig as JSON, or @FILE")
+    ap.add_argument("--log", default="INFO")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=args.log.upper(), stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        config = from_dict(DriverNodeConfig, load_json_arg(args.json, "--json"), "driver")
+    except ConfigError as exc:
+        print(f"grasp-hal driver: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    stop = threading.Event()
+    _install_signals(stop)
+    return main(config, stop)
+
+
+if __name__ == "__main__":
+    sys.exit(entry())

@@ -1,0 +1,17 @@
+import os, sys; os.environ["MUJOCO_GL"]="egl"
+import numpy as np, mujoco, imageio
+from sim_driver.driver import SimDriver
+from sim_driver.loopback import Loopback
+from control.engine import Engine
+obj=sys.argv[1]; seed=int(sys.argv[2]); mode=sys.argv[3]; stages=sys.argv[4].split(',')
+lb = Loopback(SimDriver(object=obj), Engine())
+tr = lb.reset(object=obj, seed=seed)
+d=lb.driver
+frames=[]
+for name in stages:
+    r = lb.run(name, {"params": {"mode": mode}} if name=='grasp' else {}); print(name, r['success'], r['reason'])
+    with mujoco.Renderer(d.model, 480, 640) as ren:
+        cam = mujoco.MjvCamera(); cam.lookat[:] = d.data.body('object').xpos; cam.distance=0.45; cam.azimuth=float(sys.argv[5]) if len(sys.argv)>5 else 120; cam.elevation=float(os.environ.get("ELEV","-20"))
+        ren.update_scene(d.data, cam); frames.append(ren.render())
+img = np.concatenate(frames, axis=1) if len(frames)<4 else np.concatenate([np.concatenate(frames[:2],1), np.concatenate(frames[2:4],1)],0)
+imageio.imwrite('/tmp/r.png', img); print('ok')
