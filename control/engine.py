@@ -73,9 +73,21 @@ class Context:
     dt: float
     memory: dict[str, Any] = field(default_factory=dict)  # shared between the stages of a sequence
 
-    def record(self, **values: Any) -> None:
+    def record(self, stage: str = "misc", **values: Any) -> None:
+        """Add to this tick's row of the stage's time series (a call with `t` starts a row).
+
+        The series is {stage: {column: [values...]}}, columns aligned on `t`
+        (None where a column had no value that tick).
+        """
+        cols = self.series.setdefault(stage, {})
+        rows = len(cols.get("t", []))
+        if "t" in values:
+            rows += 1
         for k, v in values.items():
-            self.series.setdefault(k, []).append(v.tolist() if isinstance(v, np.ndarray) else v)
+            col = cols.setdefault(k, [])
+            col.extend([None] * (rows - 1 - len(col)))
+            if len(col) < rows:
+                col.append(v.tolist() if isinstance(v, np.ndarray) else v)
 
 
 PrimitiveFn = Callable[[Context, dict[str, Any]], Generator[Action, StateMsg, Outcome]]

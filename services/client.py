@@ -161,6 +161,10 @@ class Client:
         return self.query(self.keys.driver_status, {"reset_stats": True} if reset_stats else {},
                           timeout=timeout)
 
+    def controller_status(self, reset_stats: bool = False, timeout: float = 5.0) -> dict[str, Any]:
+        return self.query(self.keys.controller_status, {"reset_stats": True} if reset_stats else {},
+                          timeout=timeout)
+
     def cancel(self, timeout: float = 5.0) -> dict[str, Any]:
         return self.query(self.keys.cancel, timeout=timeout)
 

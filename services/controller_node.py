@@ -34,10 +34,12 @@ from hal.errors import MessageError
 from hal.messages import Mode, StateMsg, decode_reply, decode_state, encode_command, unpack
 from services.configs import ConfigError, from_dict, load_json_arg
 from services.keys import Keys
+from services.stats import Percentiles
 from services.replies import (
     MSGPACK,
     RequestError,
     finish,
+    get_bool,
     get_str,
     looks_json,
     only_keys,
@@ -110,6 +112,9 @@ class ControllerNode:
         self.last_state_at = 0.0
         self.bad_states = 0
         self.step_errors = 0
+        self.states = 0
+        self.step_time = Percentiles()  # decode + step + encode + put [s]
+        self.gap = Percentiles()  # between state arrivals [s]
         self.perception_msg: dict[str, Any] | None = None
         self._waiters: list[threading.Thread] = []
         self._ppid = os.getppid()
@@ -135,8 +140,15 @@ class ControllerNode:
             log.exception("engine.step failed")
             self._abort(f"controller error: {type(exc).__name__}: {exc}")
             return
-        self.cmd_pub.put(encode_command(cmd))
+        try:
+            self.cmd_pub.put(encode_command(cmd))
+        except zenoh.ZError:  # the session is closing
+            return
+        if self.last_state_at:
+            self.gap.add(t - self.last_state_at)
         self.last_state, self.last_state_at = state, t
+        self.states += 1
+        self.step_time.add(time.monotonic() - t)
 
     def _abort(self, reason: str) -> None:
         if not self.engine.busy:
@@ -231,6 +243,19 @@ class ControllerNode:
             return {"goal_id": goal_id, "series": series}
         serve(query, "series", handler)
 
+    def _status(self, req: dict[str, Any]) -> dict[str, Any]:
+        only_keys(req, {"reset_stats"}, "controller/status")
+        if get_bool(req, "reset_stats", "controller/status"):
+            self.step_time, self.gap, self.states = Percentiles(), Percentiles(), 0
+        s = self.last_state
+        return {"pid": os.getpid(), "busy": self.engine.busy, "states": self.states,
+                "bad_states": self.bad_states, "step_errors": self.step_errors,
+                "driver_mode": None if s is None else s.mode.value,
+                "state_age_ms": round((time.monotonic() - self.last_state_at) * 1e3, 3) if s else None,
+                "perception": None if self.perception_msg is None else self.perception_msg.get("object"),
+                "primitives": sorted(self.engine.primitives),
+                "step_us": self.step_time.summary(1e6), "state_gap_us": self.gap.summary(1e6)}
+
     def _perception(self, req: dict[str, Any]) -> dict[str, Any]:
         only_keys(req, set(), "perception")
         if self.perception_msg is None:
@@ -292,6 +317,8 @@ class ControllerNode:
             session.declare_queryable(k.primitive_any, self._on_primitive, complete=True),
             session.declare_queryable(k.cancel, lambda q: serve(q, "cancel", self._cancel), complete=True),
             session.declare_queryable(k.series_any, self._on_series, complete=True),
+            session.declare_queryable(k.controller_status, lambda q: serve(q, "controller/status", self._status),
+                                      complete=True),
             session.declare_queryable(k.perception, lambda q: serve(q, "perception", self._perception),
                                       complete=True),
             session.liveliness().declare_subscriber(k.alive("driver"), self._on_driver, history=True),
@@ -312,10 +339,16 @@ class ControllerNode:
         self._abort(SHUTDOWN)
         for w in self._waiters:
             w.join(timeout=1.0)
+        for d in self._decl:  # no callback may run into a closed session
+            try:
+                d.undeclare()
+            except zenoh.ZError:
+                pass
 
 
 def main(config: ControllerNodeConfig, stop: threading.Event | None = None) -> int:
     stop = stop or threading.Event()
+    sys.setswitchinterval(0.0005)  # the state callback waits little for other threads
     try:
         registry = load_registry(config.primitives)
     except ConfigError as exc:

@@ -29,7 +29,7 @@ import zenoh
 
 from hal.driver import Driver, create_driver
 from hal.errors import ConfigurationError, MessageError
-from hal.messages import CommandMsg, Mode, decode_command, encode_state
+from hal.messages import MAX_MESSAGE_BYTES, CommandMsg, Mode, decode_command, encode_state
 from services.configs import ConfigError, from_dict, load_json_arg
 from services.driver_core import CLOCKS, CoreConfig, DriverCore
 from services.keys import Keys
@@ -115,7 +115,10 @@ class DriverNode:
         self.requests: queue.SimpleQueue[tuple[str, Any, dict[str, Any], bool]] = queue.SimpleQueue()
         self.wake = threading.Event()
         self._lock = threading.Lock()
-        self._newest: CommandMsg | None = None
+        self._newest: CommandMsg | None = None  # newest decoded command
+        self._newest_raw: bytes | None = None  # newer, not yet decoded
+        self._newest_seq = -1
+        self._bad: list[bytes] = []
         self._published = -1  # seq of the last state published
         self.dropped = 0
         self.future = 0
@@ -135,24 +138,52 @@ class DriverNode:
     # -------------------------------------------------------- zenoh callbacks
 
     def _on_command(self, sample: zenoh.Sample) -> None:
+        """Keep only the newest command's bytes (decoded by the loop: a short callback)."""
         t = time.monotonic()
-        try:
-            cmd = decode_command(sample.payload.to_bytes())
-        except MessageError as exc:
-            self.dropped += 1
-            self.last_drop = str(exc)
+        raw = sample.payload.to_bytes()
+        seq = _peek_seq(raw)
+        if seq is None:
+            with self._lock:
+                self._bad.append(raw)  # decoded by the loop, for the error message
             return
-        if cmd.seq > self._published:
+        if seq > self._published:
             self.future += 1  # answers a state never published: a rogue or confused sender
-            self.last_drop = f"command.seq {cmd.seq} answers no published state (last {self._published})"
+            self.last_drop = f"command.seq {seq} answers no published state (last {self._published})"
             return
-        i = cmd.seq % self._ring
+        i = seq % self._ring
         with self._lock:
-            if self._newest is None or cmd.seq > self._newest.seq:
-                self._newest = cmd
-                if self._pub_seq[i] == cmd.seq:
+            if seq > self._newest_seq:
+                self._newest_seq, self._newest_raw = seq, raw
+                if self._pub_seq[i] == seq:
                     self.latency.add(t - self._pub_t[i])
         self.wake.set()
+
+    def _take_command(self) -> CommandMsg | None:
+        """The newest command, decoded; a bad one is dropped and counted, never applied."""
+        with self._lock:
+            raw, self._newest_raw = self._newest_raw, None
+            bad, self._bad = self._bad, []
+        for b in bad:
+            self._drop(b)
+        if raw is not None:
+            try:
+                self._newest = decode_command(raw)
+            except MessageError as exc:
+                self._count_drop(exc)
+        return self._newest
+
+    def _drop(self, raw: bytes) -> None:
+        try:
+            decode_command(raw)
+            self._count_drop(MessageError("command: no valid seq"))
+        except MessageError as exc:
+            self._count_drop(exc)
+
+    def _count_drop(self, exc: Exception) -> None:
+        self.dropped += 1
+        self.last_drop = str(exc)
+        if self.dropped <= 5 or self.dropped % 1000 == 0:
+            log.warning("command dropped (%d so far): %s", self.dropped, exc)
 
     def _on_query(self, kind: str) -> Any:
         def handler(query: zenoh.Query) -> None:
@@ -337,8 +368,7 @@ class DriverNode:
         t0 = time.monotonic()
         self._handle_requests()
         self._check_parent()
-        with self._lock:
-            cmd = self._newest
+        cmd = self._take_command()
         state = self.core.tick(cmd, time.monotonic())
         payload = encode_state(state)
         i = state.seq % self._ring
@@ -366,9 +396,8 @@ class DriverNode:
             if lockstep:
                 if self.core.mode != Mode.ACTIVE:
                     break
-                with self._lock:
-                    if self._newest is not None and self._newest.seq >= self._published:
-                        break
+                if self._newest_seq >= self._published:
+                    break
             remaining = until - time.monotonic()
             if remaining <= 0:
                 if lockstep:
@@ -400,6 +429,20 @@ class DriverNode:
         }
 
 
+def _peek_seq(raw: bytes) -> int | None:
+    """The ``seq`` of a command without decoding the rest (None if there is none)."""
+    if len(raw) > MAX_MESSAGE_BYTES:
+        return None
+    try:
+        d = msgpack.unpackb(raw, raw=False, strict_map_key=True)
+    except Exception:
+        return None
+    seq = d.get("seq") if isinstance(d, dict) else None
+    if isinstance(seq, bool) or not isinstance(seq, int) or seq < 0:
+        return None
+    return seq
+
+
 def _finite(x: Any) -> bool:
     return not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x)
 
@@ -422,8 +465,13 @@ def build_driver(config: DriverNodeConfig) -> Driver:
     return driver
 
 
+#: GIL hand-over interval [s]: short, so a callback thread waits little for the loop.
+SWITCH_INTERVAL = 0.0005
+
+
 def main(config: DriverNodeConfig, stop: threading.Event | None = None) -> int:
     stop = stop or threading.Event()
+    sys.setswitchinterval(SWITCH_INTERVAL)
     try:
         driver = build_driver(config)
     except ConfigurationError as exc:

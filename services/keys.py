@@ -83,6 +83,10 @@ class Keys:
     def cancel(self) -> str:
         return self._k("cancel")
 
+    @property
+    def controller_status(self) -> str:
+        return self._k("controller/status")
+
     def series(self, goal_id: str) -> str:
         return self._k(f"series/{check_name('goal_id', goal_id)}")
 

@@ -1,0 +1,123 @@
+"""`grasp-hal eval`: randomized repeatability trials through the running service."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from evaluation.report import build_report, markdown
+from evaluation.runner import PAPER_ERROR, Progress, discover, plan, run_all
+
+LIBRARY_DEFAULT = ["maglite", "screwdriver", "hammer"]  # the paper's Table 1
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--object", action="append", help="library object (repeatable); default: Table 1's three")
+    p.add_argument("--object-file", help="TOML/JSON object specs to evaluate")
+    p.add_argument("--trials", type=int, default=10, help="trials per object")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--perception-error", default=None,
+                   help='JSON, default the paper\'s {"position_m": [0.01, 0.02], "orientation_deg": [5, 10]}')
+    p.add_argument("--surface-error", type=float, default=0.0,
+                   help="support-surface height error magnitude [m] (uniform in [0, this], random sign)")
+    p.add_argument("--baseline", action="store_true", help="also run the geometric baseline on the same seeds")
+    p.add_argument("--workers", type=int, default=1, help="simulated robots to start (wam0..wamK-1)")
+    p.add_argument("--connect", help="use robots already running behind this endpoint instead of starting them")
+    p.add_argument("--json", help="write the report here")
+    p.add_argument("--plots", help="write PNG plots into this folder")
+    p.add_argument("--timeout", type=float, default=240.0, help="per-trial timeout [s]")
+
+
+def parse_error(args: argparse.Namespace) -> dict[str, Any]:
+    err = dict(PAPER_ERROR)
+    if args.perception_error:
+        try:
+            user = json.loads(args.perception_error)
+        except json.JSONDecodeError as exc:
+            raise SystemExit(f"--perception-error: not JSON ({exc})") from None
+        if not isinstance(user, dict):
+            raise SystemExit("--perception-error: expected a JSON object")
+        err.update(user)
+    if args.surface_error:
+        err["surface_height_m"] = [0.0, float(args.surface_error)]
+    return err
+
+
+def objects_of(args: argparse.Namespace) -> list[tuple[str, Any]]:
+    from sim_driver.objects import get_object, load_object_file
+
+    out: list[tuple[str, Any]] = []
+    for name in args.object or ([] if args.object_file else LIBRARY_DEFAULT):
+        out.append((get_object(name).name, name))
+    if args.object_file:
+        for spec in load_object_file(args.object_file):
+            out.append((spec.name, spec.to_dict()))
+    return out
+
+
+def main(args: argparse.Namespace) -> int:
+    from services.client import Client
+
+    if args.trials < 1 or args.workers < 1:
+        print("eval: --trials and --workers must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        objects = objects_of(args)
+        err = parse_error(args)
+    except (ValueError, SystemExit) as exc:
+        print(f"eval: {exc}", file=sys.stderr)
+        return 2
+    specs = plan(objects, args.trials, args.seed, err, args.baseline)
+    config = {"objects": [n for n, _ in objects], "trials": args.trials, "seed": args.seed,
+              "perception_error": err, "baseline": args.baseline, "workers": args.workers}
+
+    def run(endpoint: str, expect: int) -> list:
+        with Client(connect=[endpoint], connect_timeout=20.0) as c:
+            robots = discover(c, wait_for=expect, timeout=60.0)
+        if not robots:
+            raise SystemExit(f"eval: no robot alive behind {endpoint}")
+        config["robots"] = robots
+        res = run_all(lambda r: Client(connect=[endpoint], robot=r, connect_timeout=10.0), robots, specs,
+                      Progress(len(specs)), timeout=args.timeout)
+        if args.plots:  # fetch one trial's time series before the robots go away
+            pick = sorted((r for r in res if not r.baseline and r.goal_id), key=lambda r: not r.success)
+            if pick:
+                with Client(connect=[endpoint], robot=pick[0].robot, connect_timeout=10.0) as c:
+                    try:
+                        series_box.append(c.series(pick[0].goal_id).get("series", {}))
+                    except Exception as exc:
+                        print(f"eval: could not fetch the time series: {exc}", file=sys.stderr)
+        return res
+
+    series_box: list = []
+
+    if args.connect:
+        results = run(args.connect, 1)
+    else:
+        from evaluation.stacks import Stacks
+
+        with Stacks(args.workers) as st:
+            results = run(st.endpoint, args.workers)
+    report = build_report(results, config)
+    if series_box:
+        report["series"] = series_box[0]
+    print(markdown(report))
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1))
+    if args.plots:
+        write_plots(report, Path(args.plots), args)
+    return 0
+
+
+def write_plots(report: dict[str, Any], folder: Path, args: argparse.Namespace) -> None:
+    from evaluation.plots import grasp_plot, landing_plot, success_bars
+
+    folder.mkdir(parents=True, exist_ok=True)
+    success_bars(report, folder / "success.png")
+    series = report.get("series")
+    if series:
+        landing_plot(series, folder / "landing.png")
+        grasp_plot(series, folder / "grasping.png")

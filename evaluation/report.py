@@ -1,0 +1,78 @@
+"""Aggregate trial results into the Table 1 view: per object, success rate with
+its 95 % interval and failures by stage, beside the baseline."""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from evaluation.stats import wilson_ci
+from evaluation.trials import TrialResult
+
+
+def summarize(results: list[TrialResult]) -> dict[str, Any]:
+    ok = [r for r in results if r.success]
+    n = len(results)
+    lo, hi = wilson_ci(len(ok), n)
+    strains = np.array([r.max_strain for r in results]) if results else np.zeros((0, 3))
+
+    def _max(vals: list[float | None]) -> float | None:
+        v = [x for x in vals if x is not None]
+        return float(max(v)) if v else None
+
+    def _mean(vals: list[float | None]) -> float | None:
+        v = [x for x in vals if x is not None]
+        return float(np.mean(v)) if v else None
+
+    return {
+        "trials": n,
+        "successes": len(ok),
+        "success_rate": len(ok) / n if n else 0.0,
+        "ci95": [lo, hi],
+        "failures_by_stage": dict(Counter(r.stage for r in results if not r.success)),
+        "max_strain": strains.max(axis=0).tolist() if n else [0.0, 0.0, 0.0],
+        "max_wrist_force_n": _max([r.max_wrist_force_n for r in results]),
+        "mean_lift_height_m": _mean([r.lift_height_m for r in ok]),
+        "mean_placement_error_m": _mean([r.placement_error_m for r in ok]),
+        "max_impact_speed_mps": _max([r.impact_speed_mps for r in ok]),
+        "mean_sim_s": _mean([r.sim_s for r in results]),
+    }
+
+
+def build_report(results: list[TrialResult], config: dict[str, Any]) -> dict[str, Any]:
+    names = list(dict.fromkeys(r.name for r in results))
+    objects = []
+    for name in names:
+        mine = [r for r in results if r.name == name and not r.baseline]
+        base = [r for r in results if r.name == name and r.baseline]
+        entry = {"name": name, **summarize(mine)}
+        if base:
+            entry["baseline"] = summarize(base)
+        objects.append(entry)
+    return {"config": config, "objects": objects, "trials": [r.to_dict() for r in results]}
+
+
+def markdown(report: dict[str, Any]) -> str:
+    has_base = any("baseline" in o for o in report["objects"])
+    head = "| object | trials | success | 95 % CI | failures by stage | max strain F1/F2/F3 [counts] |"
+    sep = "|---|---|---|---|---|---|"
+    if has_base:
+        head += " baseline success | baseline failures |"
+        sep += "---|---|"
+    lines = [head, sep]
+    for o in report["objects"]:
+        fails = ", ".join(f"{k} {v}" for k, v in sorted(o["failures_by_stage"].items())) or "-"
+        row = (f"| {o['name']} | {o['trials']} | {100 * o['success_rate']:.0f} % | "
+               f"{100 * o['ci95'][0]:.0f}-{100 * o['ci95'][1]:.0f} % | {fails} | "
+               f"{'/'.join(f'{x:.0f}' for x in o['max_strain'])} |")
+        if has_base:
+            b = o.get("baseline")
+            if b:
+                bf = ", ".join(f"{k} {v}" for k, v in sorted(b["failures_by_stage"].items())) or "-"
+                row += f" {100 * b['success_rate']:.0f} % | {bf} |"
+            else:
+                row += " - | - |"
+        lines.append(row)
+    return "\n".join(lines)

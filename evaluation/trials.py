@@ -1,0 +1,106 @@
+"""One trial: reset the sim with a seeded random object pose and perception
+error, run the sequence by a remote query, score it from the truth."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+#: The transport offset of pick_and_place's default: a placed object moved by this.
+DEFAULT_OFFSET = (0.0, 0.12, 0.0)
+PLACE_TOLERANCE_M = 0.05  # object within this of where it was carried to
+REST_TOLERANCE_M = 0.02  # and back down on the table
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    object: str | dict[str, Any]
+    name: str
+    index: int
+    seed: int
+    perception_error: dict[str, Any]
+    baseline: bool = False
+
+
+@dataclass
+class TrialResult:
+    name: str
+    index: int
+    seed: int
+    baseline: bool
+    success: bool
+    stage: str
+    reason: str
+    claimed_success: bool
+    robot: str
+    max_strain: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    max_wrist_force_n: float = 0.0
+    lift_height_m: float | None = None
+    placement_error_m: float | None = None
+    impact_speed_mps: float | None = None
+    object_displacement_m: list[float] = field(default_factory=list)
+    perception_error_m: float = 0.0
+    perception_error_deg: float = 0.0
+    sim_s: float = 0.0
+    wall_s: float = 0.0
+    goal_id: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def trial_seed(seed: int, name: str, index: int) -> int:
+    """A seed per (run seed, object, trial): independent of which robot runs it."""
+    h = hashlib.sha256(f"{seed}/{name}/{index}".encode()).digest()
+    return int.from_bytes(h[:4], "little")
+
+
+def _angle_deg(q1: list[float], q2: list[float]) -> float:
+    d = abs(float(np.dot(q1, q2)))
+    return math.degrees(2 * math.acos(min(1.0, d)))
+
+
+def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0) -> TrialResult:
+    """Run one trial on the robot `client` talks to."""
+    t0 = time.monotonic()
+    trial = client.reset(object=spec.object, seed=spec.seed, perception_error=spec.perception_error)
+    start = np.array(trial["true"]["pos"])
+    err_m = float(np.linalg.norm(np.array(trial["perceived"]["pos"]) - start))
+    err_deg = _angle_deg(trial["perceived"]["quat"], trial["true"]["quat"])
+    primitive = "baseline_pick_and_place" if spec.baseline else "pick_and_place"
+    try:
+        reply = client.run(primitive, {}, timeout=timeout)
+    except Exception as exc:  # an error reply is a failed trial, not a crashed evaluation
+        reply = {"success": False, "stage": "service", "reason": str(exc), "metrics": {}}
+    end = np.array(client.object_pose()["pos"])
+    moved = end - start
+    offset = np.array(DEFAULT_OFFSET)
+    place_err = float(np.linalg.norm(moved[:2] - offset[:2]))
+    placed = place_err < PLACE_TOLERANCE_M and abs(moved[2]) < REST_TOLERANCE_M
+    claimed = bool(reply.get("success"))
+    success = claimed and placed
+    if not claimed:
+        stage, reason = reply.get("stage", "?"), reply.get("reason", "")
+    elif not placed:
+        stage, reason = "placement", f"object {place_err:.3f} m from where it was carried"
+    else:
+        stage, reason = "done", ""
+    m = reply.get("metrics", {}) or {}
+    stages = m.get("stages", {})
+    return TrialResult(
+        name=spec.name, index=spec.index, seed=spec.seed, baseline=spec.baseline, success=success,
+        stage=stage, reason=reason, claimed_success=claimed, robot=robot,
+        max_strain=[float(x) for x in m.get("max_strain_delta", [0.0, 0.0, 0.0])],
+        max_wrist_force_n=float(m.get("max_wrist_force_n", 0.0)),
+        lift_height_m=m.get("lift_height_m", stages.get("lift", {}).get("lift_height_m")),
+        placement_error_m=place_err if claimed else None,
+        impact_speed_mps=m.get("impact_speed_mps"),
+        object_displacement_m=moved.tolist(), perception_error_m=err_m, perception_error_deg=err_deg,
+        sim_s=float(reply.get("duration_s", 0.0)), wall_s=time.monotonic() - t0,
+        goal_id=str(reply.get("goal_id", "")),
+    )

@@ -1,0 +1,334 @@
+"""`grasp-hal`: launch the service and talk to it.
+
+Exit codes: 0 success; 1 the primitive (or demo) ran and failed; 2 bad input,
+an error reply, or the service is unreachable; 3 the driver could not be
+configured (e.g. no CAN bus for ``--driver barrett``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+from services.configs import ConfigError, load_json_arg
+from services.keys import DEFAULT_ROBOT, KeyExprError
+from services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfigError
+
+EXIT_OK, EXIT_FAILED, EXIT_ERROR, EXIT_DRIVER = 0, 1, 2, 3
+
+
+def _print(obj: Any) -> None:
+    print(json.dumps(obj, indent=2, allow_nan=False, default=str))
+
+
+def _client(args: argparse.Namespace) -> Any:
+    from services.client import Client
+
+    return Client(connect=args.connect or [DEFAULT_ENDPOINT], robot=args.robot, config_file=args.config)
+
+
+def _stop_on_signals() -> threading.Event:
+    stop = threading.Event()
+
+    def handler(signum: int, _frame: Any) -> None:
+        stop.set()
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+    return stop
+
+
+# ------------------------------------------------------------------ commands
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    from services.supervisor import SupervisorConfig, main
+
+    driver_config = load_json_arg(args.driver_config, "--driver-config") if args.driver_config else {}
+    if args.object:
+        if args.driver != "sim":
+            print("grasp-hal launch: --object is for the sim driver only", file=sys.stderr)
+            return EXIT_ERROR
+        driver_config["object"] = args.object
+    extra: dict[str, Any] = {}
+    if args.primitives:
+        extra["primitives"] = args.primitives
+    config = SupervisorConfig(
+        robot=args.robot, driver=args.driver, driver_config=driver_config, clock=args.clock,
+        listen=tuple(args.listen or [DEFAULT_ENDPOINT]), connect=tuple(args.connect or ()),
+        zenoh_config_file=args.config, child_mode=args.child_mode, watchdog_ms=args.watchdog_ms,
+        log_level=args.log, **extra)
+    return main(config, _stop_on_signals())
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from services.client import ServiceError
+
+    params = load_json_arg(args.params, "--params") if args.params else None
+    request: dict[str, Any] = {}
+    if args.perceived:
+        request.update(load_json_arg(args.perceived, "--perceived"))
+    with _client(args) as c:
+        try:
+            reply = c.run(args.primitive, params=params, timeout=args.timeout, **request)
+        except ServiceError as exc:
+            _print(exc.body)
+            return EXIT_ERROR
+    _print(reply)
+    return EXIT_OK if reply.get("success") else EXIT_FAILED
+
+
+def cmd_reset(args: argparse.Namespace) -> int:
+    obj: Any = args.object
+    if args.object_file:
+        try:
+            obj = json.loads(Path(args.object_file).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            print(f"grasp-hal reset: --object-file: {exc}", file=sys.stderr)
+            return EXIT_ERROR
+    pe = load_json_arg(args.perception_error, "--perception-error") if args.perception_error else None
+    with _client(args) as c:
+        _print(c.reset(object=obj, seed=args.seed, perception_error=pe, timeout=args.timeout))
+    return EXIT_OK
+
+
+def _simple(method: str, **kwargs: Any) -> Any:
+    def run(args: argparse.Namespace) -> int:
+        with _client(args) as c:
+            _print(getattr(c, method)(**{k: getattr(args, v) for k, v in kwargs.items()}))
+        return EXIT_OK
+    return run
+
+
+def cmd_series(args: argparse.Namespace) -> int:
+    with _client(args) as c:
+        reply = c.series(args.goal_id)
+    text = json.dumps(reply, allow_nan=False)
+    if args.out:
+        Path(args.out).write_text(text, encoding="utf-8")
+        print(f"wrote {args.out}")
+    else:
+        print(text)
+    return EXIT_OK
+
+
+def cmd_echo(args: argparse.Namespace) -> int:
+    import msgpack
+
+    from hal.errors import MessageError
+    from hal.messages import decode_command, decode_state
+
+    checks = {"state": decode_state, "command": decode_command}
+    stop = _stop_on_signals()
+    count = [0]
+
+    def on_sample(sample: Any) -> None:
+        raw = sample.payload.to_bytes()
+        try:
+            if args.topic in checks:
+                checks[args.topic](raw)
+            body = msgpack.unpackb(raw, raw=False) if args.topic != "estop" else {
+                "estop": raw.decode("utf-8", "replace")}
+        except (MessageError, ValueError) as exc:
+            body = {"error": str(exc)}
+        if stop.is_set():
+            return
+        print(json.dumps(body, default=str), flush=True)
+        count[0] += 1
+        if args.count and count[0] >= args.count:
+            stop.set()
+
+    with _client(args) as c:
+        sub = c.subscribe(args.topic, on_sample)
+        stop.wait(args.timeout if args.timeout else None)
+        sub.undeclare()
+    return EXIT_OK if not args.count or count[0] >= args.count else EXIT_ERROR
+
+
+def cmd_model(args: argparse.Namespace) -> int:
+    if args.scene:
+        from sim_driver.objects import get_object
+        from sim_driver.scene import scene_mjcf
+
+        try:
+            xml = scene_mjcf(get_object(args.object) if args.object else None)
+        except ValueError as exc:
+            print(f"grasp-hal model: {exc}", file=sys.stderr)
+            return EXIT_ERROR
+    else:
+        from robot_model.mjcf import robot_mjcf
+
+        if args.object:
+            print("grasp-hal model: --object needs --scene", file=sys.stderr)
+            return EXIT_ERROR
+        xml = robot_mjcf()
+    Path(args.out).write_text(xml, encoding="utf-8")
+    print(f"wrote {args.out}")
+    return EXIT_OK
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from services.bench import bench_loop
+
+    result = bench_loop(args.rate, args.seconds, args.child_mode)
+    _print(result)
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2), encoding="utf-8")
+    return EXIT_OK
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from services.demo import main
+
+    def handler(signum: int, _frame: Any) -> None:
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, handler)
+    params = load_json_arg(args.params, "--params") if args.params else None
+    return main(object_name=args.object, seed=args.seed, timeout=args.timeout, clock=args.clock,
+                primitive=args.primitive, params=params)
+
+
+# -------------------------------------------------------------------- parser
+
+
+def _net(p: argparse.ArgumentParser, timeout: float = 5.0) -> None:
+    p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default %(default)s)")
+    p.add_argument("--connect", action="append", metavar="EP",
+                   help=f"router endpoint (default {DEFAULT_ENDPOINT}); repeatable")
+    p.add_argument("--config", metavar="FILE", help="JSON5 Zenoh config (TLS, auth)")
+    p.add_argument("--timeout", type=float, default=timeout, metavar="S", help="reply timeout [s]")
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="grasp-hal", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--log", default="WARNING", help="log level (default %(default)s)")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("launch", help="run the supervisor, driver and controller until SIGINT/SIGTERM")
+    p.add_argument("--driver", default="sim", help="HAL driver: sim or barrett (default %(default)s)")
+    p.add_argument("--driver-config", metavar="JSON", help="driver keyword config, JSON or @FILE")
+    p.add_argument("--robot", default=DEFAULT_ROBOT)
+    p.add_argument("--clock", choices=["realtime", "lockstep"], default="realtime")
+    p.add_argument("--listen", action="append", metavar="EP",
+                   help=f"router endpoint to listen on (default {DEFAULT_ENDPOINT}); repeatable")
+    p.add_argument("--connect", action="append", metavar="EP", help="further routers to connect to")
+    p.add_argument("--config", metavar="FILE", help="JSON5 Zenoh config for every process")
+    p.add_argument("--object", help="sim: object placed in the scene at start")
+    p.add_argument("--watchdog-ms", type=float, default=10.0, help="command watchdog [ms]")
+    p.add_argument("--child-mode", choices=["peer", "client"], default="peer",
+                   help="Zenoh mode of driver and controller (default %(default)s)")
+    p.add_argument("--primitives", metavar="MODULE:ATTR", help="primitive registry of the controller")
+    p.set_defaults(fn=cmd_launch)
+
+    p = sub.add_parser("run", help="run a primitive and print its reply")
+    p.add_argument("primitive")
+    p.add_argument("--params", metavar="JSON", help="primitive parameters, JSON or @FILE")
+    p.add_argument("--perceived", metavar="JSON", help="a perceived scene overriding the topic's")
+    _net(p, timeout=120.0)
+    p.set_defaults(fn=cmd_run)
+
+    p = sub.add_parser("reset", help="sim: reset a trial, print the true and perceived pose")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--object", help="library object name")
+    g.add_argument("--object-file", metavar="F", help="JSON object spec")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--perception-error", metavar="JSON", help="ranges of the perception error")
+    _net(p, timeout=20.0)
+    p.set_defaults(fn=cmd_reset)
+
+    p = sub.add_parser("arm", help="re-arm the driver (IDLE/HOLD/FAULT -> ACTIVE)")
+    p.add_argument("--release", action="store_true", help="also release a latched e-stop")
+    _net(p)
+    p.set_defaults(fn=_simple("arm", release="release"))
+
+    p = sub.add_parser("hold", help="put the driver in HOLD")
+    p.add_argument("--reason", default="cli")
+    _net(p)
+    p.set_defaults(fn=_simple("hold", reason="reason"))
+
+    p = sub.add_parser("estop", help="latch the e-stop (or release it)")
+    p.add_argument("--release", action="store_true")
+    _net(p)
+    p.set_defaults(fn=_simple("estop", release="release"))
+
+    p = sub.add_parser("status", help="the supervisor's health report")
+    _net(p)
+    p.set_defaults(fn=_simple("health"))
+
+    p = sub.add_parser("driver-status", help="the driver's counters and timings")
+    _net(p)
+    p.set_defaults(fn=_simple("driver_status"))
+
+    p = sub.add_parser("cancel", help="cancel the running primitive")
+    _net(p)
+    p.set_defaults(fn=_simple("cancel"))
+
+    p = sub.add_parser("series", help="time series of a finished goal")
+    p.add_argument("goal_id")
+    p.add_argument("--out", metavar="FILE")
+    _net(p, timeout=10.0)
+    p.set_defaults(fn=cmd_series)
+
+    p = sub.add_parser("echo", help="print a topic as JSON lines")
+    p.add_argument("topic", choices=["state", "command", "perception", "estop"])
+    p.add_argument("--count", type=int, default=0, help="stop after N messages")
+    _net(p, timeout=0.0)
+    p.set_defaults(fn=cmd_echo)
+
+    p = sub.add_parser("model", help="write the MJCF of the robot (or of the scene)")
+    p.add_argument("--out", required=True, metavar="FILE")
+    p.add_argument("--scene", action="store_true", help="the whole scene (table, object)")
+    p.add_argument("--object", help="object of the scene")
+    p.set_defaults(fn=cmd_model)
+
+    p = sub.add_parser("bench", help="measure the closed loop across processes")
+    bsub = p.add_subparsers(dest="bench", required=True)
+    b = bsub.add_parser("loop", help="driver state -> controller -> command, and a Zenoh ping-pong floor")
+    b.add_argument("--rate", type=float, default=500.0, metavar="HZ")
+    b.add_argument("--seconds", type=float, default=10.0, metavar="S")
+    b.add_argument("--json", metavar="OUT", help="also write the result here")
+    b.add_argument("--child-mode", choices=["peer", "client"], default="peer")
+    b.set_defaults(fn=cmd_bench)
+
+    p = sub.add_parser("demo", help="lockstep sim stack, reset a trial, pick and place, shut down")
+    p.add_argument("--object", default="hammer")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--clock", choices=["realtime", "lockstep"], default="lockstep")
+    p.add_argument("--primitive", default="pick_and_place")
+    p.add_argument("--params", metavar="JSON")
+    p.add_argument("--timeout", type=float, default=300.0)
+    p.set_defaults(fn=cmd_demo)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    level = args.log.upper()
+    if args.command == "launch" and args.log == "WARNING":
+        level = "INFO"
+    logging.basicConfig(level=level, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    args.log = level
+    from services.client import ServiceError
+
+    try:
+        return int(args.fn(args))
+    except ServiceError as exc:
+        _print(exc.body)
+        print(f"grasp-hal {args.command}: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except (ConfigError, ZenohConfigError, KeyExprError, ValueError) as exc:
+        print(f"grasp-hal {args.command}: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,54 @@
+"""`grasp-hal demo`: a lockstep stack on a free port, one pick-and-place through the
+same remote query path a user takes (sim/reset, then primitive/pick_and_place)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from typing import Any
+
+from services.client import Client, ServiceError
+from services.supervisor import StartError, Supervisor, SupervisorConfig
+from services.zenoh_config import free_port
+
+
+def main(object_name: str = "hammer", seed: int = 0, timeout: float = 300.0,
+         clock: str = "lockstep", primitive: str = "pick_and_place",
+         params: dict[str, Any] | None = None) -> int:
+    """0 when the primitive succeeds, 1 when it fails, 2 when the stack did not come up."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    config = SupervisorConfig(listen=(ep,), clock=clock, driver_config={"object": object_name},
+                              log_level="WARNING")
+    sup = Supervisor(config)
+    try:
+        try:
+            sup.start()
+        except StartError as exc:
+            print(f"grasp-hal demo: {exc}", file=sys.stderr)
+            return 2
+        print(f"demo: stack up on {ep} ({clock}); resetting a trial: {object_name}, seed {seed}",
+              file=sys.stderr)
+        with Client([ep]) as c:
+            trial = c.reset(object=object_name, seed=seed)
+            print(f"demo: object at {_fmt(trial['true']['pos'])} (perceived {_fmt(trial['perceived']['pos'])})",
+                  file=sys.stderr)
+            t0 = time.monotonic()
+            try:
+                reply = c.run(primitive, params=params, timeout=timeout)
+            except ServiceError as exc:
+                print(json.dumps(exc.body, indent=2))
+                return 1
+            reply["wall_clock_s"] = round(time.monotonic() - t0, 2)
+            try:
+                reply["object_pose_after"] = c.object_pose()
+            except ServiceError:
+                pass
+            print(json.dumps(reply, indent=2))
+            return 0 if reply.get("success") else 1
+    finally:
+        sup.stop()
+
+
+def _fmt(v: list[float]) -> str:
+    return "[" + ", ".join(f"{x:.3f}" for x in v) + "]"

@@ -1,0 +1,52 @@
+"""Statistics and the Table 1 report, on hand-made results."""
+
+import json
+
+import pytest
+
+from evaluation.report import build_report, markdown
+from evaluation.runner import plan
+from evaluation.stats import wilson_ci
+from evaluation.trials import TrialResult, trial_seed
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson_ci(22, 24)  # the paper's Maglite: 92 %
+    assert lo == pytest.approx(0.742, abs=0.002) and hi == pytest.approx(0.977, abs=0.002)
+    assert wilson_ci(0, 10)[0] == 0.0 and wilson_ci(10, 10)[1] == 1.0
+    assert wilson_ci(10, 10)[0] == pytest.approx(0.722, abs=0.002)
+
+
+def test_seeds_do_not_depend_on_order_or_workers():
+    a = plan([("pen", "pen"), ("hammer", "hammer")], 3, 7, {}, baseline=True)
+    b = plan([("hammer", "hammer"), ("pen", "pen")], 3, 7, {}, baseline=True)
+    key = lambda s: (s.name, s.index, s.baseline)  # noqa: E731
+    assert sorted((key(s), s.seed) for s in a) == sorted((key(s), s.seed) for s in b)
+    assert trial_seed(7, "pen", 0) != trial_seed(7, "pen", 1) != trial_seed(8, "pen", 1)
+    # the baseline runs on the very same seeds
+    ours = {(s.name, s.index): s.seed for s in a if not s.baseline}
+    base = {(s.name, s.index): s.seed for s in a if s.baseline}
+    assert ours == base
+
+
+def _r(name, i, ok, stage="done", baseline=False, strain=(10, 20, 30)):
+    return TrialResult(name=name, index=i, seed=i, baseline=baseline, success=ok, stage=stage,
+                       reason="", claimed_success=ok, robot="wam0", max_strain=list(strain),
+                       max_wrist_force_n=3.0, lift_height_m=0.12 if ok else None,
+                       placement_error_m=0.01 if ok else None, impact_speed_mps=0.03 if ok else None)
+
+
+def test_report_has_every_field_and_counts_failures_by_stage():
+    res = [_r("pen", 0, True), _r("pen", 1, False, "grasp", strain=(5, 500, 1)), _r("pen", 2, False, "lift"),
+           _r("pen", 0, False, "lift", baseline=True), _r("pen", 1, True, baseline=True)]
+    rep = build_report(res, {"seed": 0})
+    o = rep["objects"][0]
+    for k in ("name", "trials", "successes", "success_rate", "ci95", "failures_by_stage", "max_strain", "baseline"):
+        assert k in o
+    assert o["trials"] == 3 and o["successes"] == 1
+    assert o["failures_by_stage"] == {"grasp": 1, "lift": 1}
+    assert o["max_strain"] == [10, 500, 30]
+    assert o["baseline"]["trials"] == 2 and o["baseline"]["successes"] == 1
+    json.dumps(rep)  # serialisable
+    md = markdown(rep)
+    assert "| pen | 3 | 33 % |" in md and "baseline" in md
