@@ -1,0 +1,136 @@
+"""Record a robot's state, commands, perception and primitive events to MCAP.
+
+Messages are written unchunked and the file is flushed every second, so a
+SIGKILL of any process (this one included) loses at most the last second: an
+MCAP reader streams the records that are on disk even without the footer.
+Payloads are stored as JSON (decoded from the wire's msgpack) so Foxglove and
+the `mcap` library read them without a custom decoder.
+
+Run as ``python -m services.recorder --robot wam0 --connect tcp/127.0.0.1:7447 --out run.mcap``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import msgpack
+from mcap.writer import Writer
+
+from services.keys import Keys
+from services.zenoh_config import ZenohConfig, open_session
+
+FLUSH_PERIOD_S = 1.0
+TOPICS = ("state", "command", "perception", "events")
+
+
+def _to_json(payload: bytes) -> bytes:
+    try:
+        obj = msgpack.unpackb(payload, raw=False)
+    except Exception:
+        try:
+            obj = json.loads(payload)
+        except Exception:
+            obj = {"raw_hex": payload.hex()}
+    return json.dumps(obj, default=str).encode()
+
+
+class Recorder:
+    def __init__(self, out: str | Path, robot: str) -> None:
+        self.file = open(out, "wb")  # noqa: SIM115 - closed in close()
+        self.writer = Writer(self.file, use_chunking=False, compression=None)  # type: ignore[arg-type]
+        self.writer.start(profile="", library="grasp-hal")
+        schema = self.writer.register_schema("grasp_hal/msg", "jsonschema", b'{"type": "object"}')
+        self.keys = Keys(robot)
+        self.channels = {t: self.writer.register_channel(f"/{robot}/{t}", "json", schema) for t in TOPICS}
+        self.lock = threading.Lock()
+        self.count = 0
+        self.last_flush = time.monotonic()
+        self.closed = False
+
+    def write(self, topic: str, payload: bytes) -> None:
+        now = time.time_ns()
+        data = _to_json(payload)
+        with self.lock:
+            if self.closed:
+                return
+            self.writer.add_message(self.channels[topic], log_time=now, data=data, publish_time=now,
+                                    sequence=self.count)
+            self.count += 1
+            if time.monotonic() - self.last_flush >= FLUSH_PERIOD_S:
+                self.flush()
+
+    def flush(self) -> None:
+        self.file.flush()
+        self.last_flush = time.monotonic()
+
+    def close(self) -> None:
+        with self.lock:
+            if not self.closed:
+                self.closed = True
+                self.writer.finish()
+                self.file.close()
+
+
+def main(out: str, robot: str, connect: list[str], stop: threading.Event | None = None) -> int:
+    stop = stop or threading.Event()
+    rec = Recorder(out, robot)
+    cfg = ZenohConfig(mode="client", connect=tuple(connect))
+    with open_session(cfg) as session:
+        subs = []
+        for topic in TOPICS:
+            key = getattr(rec.keys, topic, None) or f"{rec.keys.prefix}/{topic}"
+
+            def cb(sample: Any, topic: str = topic) -> None:
+                rec.write(topic, sample.payload.to_bytes())
+
+            subs.append(session.declare_subscriber(key, cb))
+        while not stop.wait(FLUSH_PERIOD_S):
+            with rec.lock:
+                rec.flush()
+        for s in subs:
+            s.undeclare()
+    rec.close()
+    return 0
+
+
+def cli(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="grasp-hal-recorder")
+    p.add_argument("--robot", default="wam0")
+    p.add_argument("--connect", action="append", default=None)
+    p.add_argument("--out", required=True)
+    a = p.parse_args(argv)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return main(a.out, a.robot, a.connect or ["tcp/127.0.0.1:7447"], stop)
+
+
+def read(path: str | Path) -> dict[str, list[tuple[int, dict[str, Any]]]]:
+    """Every message by topic as (log_time ns, decoded JSON), from a finished or a
+    crashed recording."""
+    from mcap.stream_reader import StreamReader
+    from mcap.records import Channel, Message
+
+    out: dict[str, list[tuple[int, dict[str, Any]]]] = {}
+    channels: dict[int, str] = {}
+    with open(path, "rb") as f:
+        try:
+            for rec in StreamReader(f, skip_magic=False).records:
+                if isinstance(rec, Channel):
+                    channels[rec.id] = rec.topic.rsplit("/", 1)[-1]
+                elif isinstance(rec, Message):
+                    out.setdefault(channels.get(rec.channel_id, "?"), []).append(
+                        (rec.log_time, json.loads(rec.data)))
+        except Exception:  # a torn last record after a crash: keep what was read
+            pass
+    return out
+
+
+if __name__ == "__main__":
+    raise SystemExit(cli())
