@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -29,6 +30,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", help="write the report here")
     p.add_argument("--plots", help="write PNG plots into this folder")
     p.add_argument("--timeout", type=float, default=240.0, help="per-trial timeout [s]")
+    p.add_argument("--sweep", action="store_true",
+                   help="success against perception error 0..3 cm / 0..15 deg (with the baseline)")
+    p.add_argument("--sweep-levels", default="0,0.5,1,1.5,2,2.5,3",
+                   help="position error levels [cm] of the sweep; orientation = 5 deg per cm")
 
 
 def parse_error(args: argparse.Namespace) -> dict[str, Any]:
@@ -70,7 +75,22 @@ def main(args: argparse.Namespace) -> int:
     except (ValueError, SystemExit) as exc:
         print(f"eval: {exc}", file=sys.stderr)
         return 2
-    specs = plan(objects, args.trials, args.seed, err, args.baseline)
+    if args.sweep:
+        try:
+            levels = [float(x) for x in args.sweep_levels.split(",")]
+        except ValueError:
+            print("eval: --sweep-levels: expected numbers like 0,1,2,3", file=sys.stderr)
+            return 2
+        if any(not 0 <= x <= 3 for x in levels):
+            print("eval: --sweep-levels: each level in 0..3 cm", file=sys.stderr)
+            return 2
+        specs = []
+        for lv in levels:
+            e = {"position_m": [lv / 100, lv / 100], "orientation_deg": [5 * lv, 5 * lv]}
+            for sp in plan(objects, args.trials, args.seed, e, True):
+                specs.append(dataclasses.replace(sp, name=f"{sp.name}@{lv:g}cm"))
+    else:
+        specs = plan(objects, args.trials, args.seed, err, args.baseline)
     config = {"objects": [n for n, _ in objects], "trials": args.trials, "seed": args.seed,
               "perception_error": err, "baseline": args.baseline, "workers": args.workers}
 
@@ -102,6 +122,8 @@ def main(args: argparse.Namespace) -> int:
         with Stacks(args.workers) as st:
             results = run(st.endpoint, args.workers)
     report = build_report(results, config)
+    if args.sweep:
+        report["sweep"] = sweep_of(report)
     if series_box:
         report["series"] = series_box[0]
     print(markdown(report))
@@ -112,11 +134,32 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
+def sweep_of(report: dict[str, Any]) -> dict[str, Any]:
+    """Success rate per error level, ours and the baseline (pooled over objects)."""
+    out: dict[str, list[dict[str, Any]]] = {"ours": [], "baseline": []}
+    levels: dict[float, list[dict[str, Any]]] = {}
+    for o in report["objects"]:
+        lv = float(o["name"].rsplit("@", 1)[1].removesuffix("cm"))
+        levels.setdefault(lv, []).append(o)
+    for lv in sorted(levels):
+        for key in ("ours", "baseline"):
+            rows = [o if key == "ours" else o.get("baseline", {}) for o in levels[lv]]
+            n = sum(r.get("trials", 0) for r in rows)
+            k = sum(r.get("successes", 0) for r in rows)
+            out[key].append({"position_m": lv / 100, "orientation_deg": 5 * lv, "trials": n,
+                             "successes": k, "success_rate": k / n if n else 0.0})
+    return out
+
+
 def write_plots(report: dict[str, Any], folder: Path, args: argparse.Namespace) -> None:
     from evaluation.plots import grasp_plot, landing_plot, success_bars
 
     folder.mkdir(parents=True, exist_ok=True)
     success_bars(report, folder / "success.png")
+    if "sweep" in report:
+        from evaluation.plots import sweep_plot
+
+        sweep_plot(report["sweep"], folder / "sweep.png")
     series = report.get("series")
     if series:
         landing_plot(series, folder / "landing.png")

@@ -5,7 +5,9 @@ at `rate`, controller stepping the engine), the driver armed so every command
 is applied. The driver measures, per state, the time from publishing it to
 receiving the command that answers it (state-to-command latency, which
 includes the controller's decode + engine step + encode), and counts missed
-cycles (ACTIVE ticks with no fresh command) and overruns (late ticks).
+cycles (ACTIVE ticks with no fresh command: the command arrived after the next
+tick began, or never) and overruns (ticks that started late). A watchdog HOLD
+during the run shows in `mode_at_end`.
 
 The floor: in the same run, two bare processes in the same topology (peers
 through a router) ping-pong a state-sized message at the same rate.
@@ -40,15 +42,23 @@ def sim_timing(rate: float) -> tuple[float, float]:
     return period, period / substeps
 
 
-def run_loop(rate: float, seconds: float, child_mode: str = "peer") -> dict[str, Any]:
+def run_loop(
+    rate: float, seconds: float, child_mode: str = "peer", nice: int = 0
+) -> dict[str, Any]:
     from services.client import Client
     from services.supervisor import Supervisor, SupervisorConfig
 
     period, timestep = sim_timing(rate)
     ep = f"tcp/127.0.0.1:{free_port()}"
-    cfg = SupervisorConfig(listen=(ep,), clock="realtime", child_mode=child_mode, log_level="WARNING",
-                           driver_config={"control_period": period, "timestep": timestep},
-                           watchdog_ms=max(10.0, 5 * period * 1e3))
+    cfg = SupervisorConfig(
+        listen=(ep,),
+        clock="realtime",
+        child_mode=child_mode,
+        log_level="WARNING",
+        driver_config={"control_period": period, "timestep": timestep},
+        watchdog_ms=max(10.0, 5 * period * 1e3),
+        nice=nice,
+    )
     sup = Supervisor(cfg)
     try:
         sup.start()
@@ -56,35 +66,63 @@ def run_loop(rate: float, seconds: float, child_mode: str = "peer") -> dict[str,
             c.arm()
             time.sleep(0.5)
             c.driver_status(reset_stats=True)
+            c.controller_status(reset_stats=True)
             time.sleep(seconds)
             st = c.driver_status()
+            cs = c.controller_status()
             health = c.health()
     finally:
         sup.stop()
     ticks = int(st["ticks"])
+    active = int(st["applied"]) + int(st["missed"])  # ticks while ACTIVE
     return {
-        "rate_hz": rate, "seconds": seconds, "topology": f"driver and controller as {child_mode}s via a router",
-        "cycles": ticks, "expected_cycles": int(round(rate * seconds)),
-        "missed_cycles": int(st["missed"]), "missed_pct": round(100.0 * st["missed"] / max(ticks, 1), 3),
-        "overruns": int(st["overruns"]), "mode_at_end": st["mode"], "reason_at_end": st["reason"],
-        "state_to_command_us": st["latency_us"], "driver_tick_us": st["tick_us"],
-        "commands_dropped": st["dropped"], "controller_restarts": health["processes"]["controller"]["restarts"],
+        "rate_hz": rate,
+        "seconds": seconds,
+        "nice": nice,
+        "topology": f"driver and controller as {child_mode}s via a router",
+        "cycles": ticks,
+        "expected_cycles": int(round(rate * seconds)),
+        "active_cycles": active,
+        "missed_cycles": int(st["missed"]),
+        "missed_pct": round(100.0 * st["missed"] / max(active, 1), 3),
+        "overruns": int(st["overruns"]),
+        "mode_at_end": st["mode"],
+        "reason_at_end": st["reason"],
+        "state_to_command_us": st["latency_us"],
+        "driver_tick_us": st["tick_us"],
+        "controller_step_us": cs["step_us"],
+        "controller_skipped_states": cs["skipped"],
+        "commands_dropped": st["dropped"],
+        "controller_restarts": health["processes"]["controller"]["restarts"],
     }
 
 
-def run_pingpong(rate: float, seconds: float, size: int = 480) -> dict[str, Any]:
+def run_pingpong(rate: float, seconds: float, size: int = 480, nice: int = 0) -> dict[str, Any]:
     ep = f"tcp/127.0.0.1:{free_port()}"
     env = dict(os.environ)
     from services.supervisor import PROJECT_ROOT
 
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(PROJECT_ROOT), env.get("PYTHONPATH")) if p)
     with open_session(ZenohConfig(mode="router", listen=(ep,), connect=())):
-        base = [sys.executable, "-m", "services.bench", "--connect", ep]
+        base = [sys.executable, "-m", "services.bench", "--connect", ep, "--nice", str(nice)]
         pong = subprocess.Popen([*base, "pong"], env=env)
         try:
-            out = subprocess.run([*base, "ping", "--rate", str(rate), "--seconds", str(seconds),
-                                  "--size", str(size)], env=env, capture_output=True, text=True,
-                                 timeout=seconds + 60)
+            out = subprocess.run(
+                [
+                    *base,
+                    "ping",
+                    "--rate",
+                    str(rate),
+                    "--seconds",
+                    str(seconds),
+                    "--size",
+                    str(size),
+                ],
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=seconds + 60,
+            )
         finally:
             pong.terminate()
             pong.wait(10)
@@ -93,9 +131,11 @@ def run_pingpong(rate: float, seconds: float, size: int = 480) -> dict[str, Any]
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def bench_loop(rate: float, seconds: float, child_mode: str = "peer") -> dict[str, Any]:
-    loop = run_loop(rate, seconds, child_mode)
-    floor = run_pingpong(rate, seconds)
+def bench_loop(
+    rate: float, seconds: float, child_mode: str = "peer", nice: int = 0
+) -> dict[str, Any]:
+    loop = run_loop(rate, seconds, child_mode, nice)
+    floor = run_pingpong(rate, seconds, nice=nice)
     return {"loop": loop, "zenoh_pingpong": floor}
 
 
@@ -116,7 +156,9 @@ def pong(connect: str) -> int:
     with open_session(_peer(connect)) as s:
         pub = s.declare_publisher(PONG_KEY, express=True, priority=zenoh.Priority.REAL_TIME)
         reply = b"c" * 260  # a command's size
-        sub = s.declare_subscriber(PING_KEY, lambda smp: pub.put(smp.payload.to_bytes()[:8] + reply))
+        sub = s.declare_subscriber(
+            PING_KEY, lambda smp: pub.put(smp.payload.to_bytes()[:8] + reply)
+        )
         tok = s.liveliness().declare_token(PONG_ALIVE)
         stop.wait()
         del sub, tok
@@ -167,15 +209,25 @@ def ping(connect: str, rate: float, seconds: float, size: int) -> int:
             if d > 0:
                 time.sleep(d)
         del sub
-    print(json.dumps({"rate_hz": rate, "seconds": seconds, "size": size, "lost": lost,
-                      "topology": "two peers via a router (direct peer link by gossip)",
-                      "rtt_us": summarize(rtt, 1e6)}))
+    print(
+        json.dumps(
+            {
+                "rate_hz": rate,
+                "seconds": seconds,
+                "size": size,
+                "lost": lost,
+                "topology": "two peers via a router (direct peer link by gossip)",
+                "rtt_us": summarize(rtt, 1e6),
+            }
+        )
+    )
     return 0
 
 
 def entry(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m services.bench")
     ap.add_argument("--connect", required=True)
+    ap.add_argument("--nice", type=int, default=0)
     sub = ap.add_subparsers(dest="role", required=True)
     sub.add_parser("pong")
     p = sub.add_parser("ping")
@@ -183,6 +235,8 @@ def entry(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--size", type=int, default=480)
     args = ap.parse_args(argv)
+    if args.nice:
+        os.nice(args.nice)
     if args.role == "pong":
         return pong(args.connect)
     return ping(args.connect, args.rate, args.seconds, args.size)

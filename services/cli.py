@@ -30,7 +30,9 @@ def _print(obj: Any) -> None:
 def _client(args: argparse.Namespace) -> Any:
     from services.client import Client
 
-    return Client(connect=args.connect or [DEFAULT_ENDPOINT], robot=args.robot, config_file=args.config)
+    return Client(
+        connect=args.connect or [DEFAULT_ENDPOINT], robot=args.robot, config_file=args.config
+    )
 
 
 def _stop_on_signals() -> threading.Event:
@@ -38,6 +40,7 @@ def _stop_on_signals() -> threading.Event:
 
     def handler(signum: int, _frame: Any) -> None:
         stop.set()
+
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
     return stop
@@ -49,7 +52,9 @@ def _stop_on_signals() -> threading.Event:
 def cmd_launch(args: argparse.Namespace) -> int:
     from services.supervisor import SupervisorConfig, main
 
-    driver_config = load_json_arg(args.driver_config, "--driver-config") if args.driver_config else {}
+    driver_config = (
+        load_json_arg(args.driver_config, "--driver-config") if args.driver_config else {}
+    )
     if args.object:
         if args.driver != "sim":
             print("grasp-hal launch: --object is for the sim driver only", file=sys.stderr)
@@ -59,10 +64,19 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if args.primitives:
         extra["primitives"] = args.primitives
     config = SupervisorConfig(
-        robot=args.robot, driver=args.driver, driver_config=driver_config, clock=args.clock,
-        listen=tuple(args.listen or [DEFAULT_ENDPOINT]), connect=tuple(args.connect or ()),
-        zenoh_config_file=args.config, child_mode=args.child_mode, watchdog_ms=args.watchdog_ms,
-        log_level=args.log, **extra)
+        robot=args.robot,
+        driver=args.driver,
+        driver_config=driver_config,
+        clock=args.clock,
+        listen=tuple(args.listen or [DEFAULT_ENDPOINT]),
+        connect=tuple(args.connect or ()),
+        zenoh_config_file=args.config,
+        child_mode=args.child_mode,
+        watchdog_ms=args.watchdog_ms,
+        log_level=args.log,
+        nice=args.nice,
+        **extra,
+    )
     return main(config, _stop_on_signals())
 
 
@@ -86,15 +100,34 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_reset(args: argparse.Namespace) -> int:
     obj: Any = args.object
     if args.object_file:
-        try:
-            obj = json.loads(Path(args.object_file).read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            print(f"grasp-hal reset: --object-file: {exc}", file=sys.stderr)
-            return EXIT_ERROR
-    pe = load_json_arg(args.perception_error, "--perception-error") if args.perception_error else None
+        obj = _object_from_file(args.object_file, args.object)
+    pe = (
+        load_json_arg(args.perception_error, "--perception-error")
+        if args.perception_error
+        else None
+    )
     with _client(args) as c:
         _print(c.reset(object=obj, seed=args.seed, perception_error=pe, timeout=args.timeout))
     return EXIT_OK
+
+
+def _object_from_file(path: str, name: str | None) -> dict[str, Any]:
+    """The spec of one object of an object file ({"objects": [...]}, JSON or TOML);
+    `name` picks one when the file holds several."""
+    from sim_driver.objects import load_object_file
+
+    try:
+        specs = load_object_file(path)
+    except OSError as exc:
+        raise ValueError(f"--object-file: {exc}") from None
+    if name is not None:
+        specs = [s for s in specs if s.name == name]
+        if not specs:
+            raise ValueError(f"--object-file {path}: no object named {name!r}")
+    elif len(specs) > 1:
+        names = ", ".join(s.name for s in specs)
+        raise ValueError(f"--object-file {path}: holds {names}; pick one with --object NAME")
+    return specs[0].to_dict()
 
 
 def _simple(method: str, **kwargs: Any) -> Any:
@@ -102,6 +135,7 @@ def _simple(method: str, **kwargs: Any) -> Any:
         with _client(args) as c:
             _print(getattr(c, method)(**{k: getattr(args, v) for k, v in kwargs.items()}))
         return EXIT_OK
+
     return run
 
 
@@ -132,8 +166,11 @@ def cmd_echo(args: argparse.Namespace) -> int:
         try:
             if args.topic in checks:
                 checks[args.topic](raw)
-            body = msgpack.unpackb(raw, raw=False) if args.topic != "estop" else {
-                "estop": raw.decode("utf-8", "replace")}
+            body = (
+                msgpack.unpackb(raw, raw=False)
+                if args.topic != "estop"
+                else {"estop": raw.decode("utf-8", "replace")}
+            )
         except (MessageError, ValueError) as exc:
             body = {"error": str(exc)}
         if stop.is_set():
@@ -175,7 +212,7 @@ def cmd_model(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from services.bench import bench_loop
 
-    result = bench_loop(args.rate, args.seconds, args.child_mode)
+    result = bench_loop(args.rate, args.seconds, args.child_mode, args.nice)
     _print(result)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2), encoding="utf-8")
@@ -187,10 +224,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     def handler(signum: int, _frame: Any) -> None:
         raise KeyboardInterrupt
+
     signal.signal(signal.SIGTERM, handler)
     params = load_json_arg(args.params, "--params") if args.params else None
-    return main(object_name=args.object, seed=args.seed, timeout=args.timeout, clock=args.clock,
-                primitive=args.primitive, params=params)
+    return main(
+        object_name=args.object,
+        seed=args.seed,
+        timeout=args.timeout,
+        clock=args.clock,
+        primitive=args.primitive,
+        params=params,
+    )
 
 
 # -------------------------------------------------------------------- parser
@@ -198,32 +242,54 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def _net(p: argparse.ArgumentParser, timeout: float = 5.0) -> None:
     p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default %(default)s)")
-    p.add_argument("--connect", action="append", metavar="EP",
-                   help=f"router endpoint (default {DEFAULT_ENDPOINT}); repeatable")
+    p.add_argument(
+        "--connect",
+        action="append",
+        metavar="EP",
+        help=f"router endpoint (default {DEFAULT_ENDPOINT}); repeatable",
+    )
     p.add_argument("--config", metavar="FILE", help="JSON5 Zenoh config (TLS, auth)")
     p.add_argument("--timeout", type=float, default=timeout, metavar="S", help="reply timeout [s]")
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="grasp-hal", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="grasp-hal", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--log", default="WARNING", help="log level (default %(default)s)")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("launch", help="run the supervisor, driver and controller until SIGINT/SIGTERM")
-    p.add_argument("--driver", default="sim", help="HAL driver: sim or barrett (default %(default)s)")
+    p = sub.add_parser(
+        "launch", help="run the supervisor, driver and controller until SIGINT/SIGTERM"
+    )
+    p.add_argument(
+        "--driver", default="sim", help="HAL driver: sim or barrett (default %(default)s)"
+    )
     p.add_argument("--driver-config", metavar="JSON", help="driver keyword config, JSON or @FILE")
     p.add_argument("--robot", default=DEFAULT_ROBOT)
     p.add_argument("--clock", choices=["realtime", "lockstep"], default="realtime")
-    p.add_argument("--listen", action="append", metavar="EP",
-                   help=f"router endpoint to listen on (default {DEFAULT_ENDPOINT}); repeatable")
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="EP",
+        help=f"router endpoint to listen on (default {DEFAULT_ENDPOINT}); repeatable",
+    )
     p.add_argument("--connect", action="append", metavar="EP", help="further routers to connect to")
     p.add_argument("--config", metavar="FILE", help="JSON5 Zenoh config for every process")
     p.add_argument("--object", help="sim: object placed in the scene at start")
     p.add_argument("--watchdog-ms", type=float, default=10.0, help="command watchdog [ms]")
-    p.add_argument("--child-mode", choices=["peer", "client"], default="peer",
-                   help="Zenoh mode of driver and controller (default %(default)s)")
-    p.add_argument("--primitives", metavar="MODULE:ATTR", help="primitive registry of the controller")
+    p.add_argument(
+        "--child-mode",
+        choices=["peer", "client"],
+        default="peer",
+        help="Zenoh mode of driver and controller (default %(default)s)",
+    )
+    p.add_argument(
+        "--primitives", metavar="MODULE:ATTR", help="primitive registry of the controller"
+    )
+    p.add_argument(
+        "--nice", type=int, default=0, help="priority change of the children (root: -10)"
+    )
     p.set_defaults(fn=cmd_launch)
 
     p = sub.add_parser("run", help="run a primitive and print its reply")
@@ -234,9 +300,10 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("reset", help="sim: reset a trial, print the true and perceived pose")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--object", help="library object name")
-    g.add_argument("--object-file", metavar="F", help="JSON object spec")
+    p.add_argument("--object", help="library object name (or the one to take from --object-file)")
+    p.add_argument(
+        "--object-file", metavar="F", help='object file ({"objects": [...]}, JSON or TOML)'
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--perception-error", metavar="JSON", help="ranges of the perception error")
     _net(p, timeout=20.0)
@@ -276,7 +343,7 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_series)
 
     p = sub.add_parser("echo", help="print a topic as JSON lines")
-    p.add_argument("topic", choices=["state", "command", "perception", "estop"])
+    p.add_argument("topic", choices=["state", "command", "perception", "events", "estop"])
     p.add_argument("--count", type=int, default=0, help="stop after N messages")
     _net(p, timeout=0.0)
     p.set_defaults(fn=cmd_echo)
@@ -289,11 +356,14 @@ def parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="measure the closed loop across processes")
     bsub = p.add_subparsers(dest="bench", required=True)
-    b = bsub.add_parser("loop", help="driver state -> controller -> command, and a Zenoh ping-pong floor")
+    b = bsub.add_parser(
+        "loop", help="driver state -> controller -> command, and a Zenoh ping-pong floor"
+    )
     b.add_argument("--rate", type=float, default=500.0, metavar="HZ")
     b.add_argument("--seconds", type=float, default=10.0, metavar="S")
     b.add_argument("--json", metavar="OUT", help="also write the result here")
     b.add_argument("--child-mode", choices=["peer", "client"], default="peer")
+    b.add_argument("--nice", type=int, default=0, help="priority change of the processes")
     b.set_defaults(fn=cmd_bench)
 
     p = sub.add_parser("demo", help="lockstep sim stack, reset a trial, pick and place, shut down")
@@ -312,8 +382,9 @@ def main(argv: list[str] | None = None) -> int:
     level = args.log.upper()
     if args.command == "launch" and args.log == "WARNING":
         level = "INFO"
-    logging.basicConfig(level=level, stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.basicConfig(
+        level=level, stream=sys.stderr, format="%(asctime)s %(name)s %(levelname)s %(message)s"
+    )
     args.log = level
     from services.client import ServiceError
 
@@ -328,6 +399,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_ERROR
     except KeyboardInterrupt:
         return EXIT_FAILED
+    except BrokenPipeError:  # output piped into `head`
+        sys.stderr.close()
+        return EXIT_OK
 
 
 if __name__ == "__main__":

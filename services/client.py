@@ -46,8 +46,11 @@ def _decode(payload: bytes) -> dict[str, Any]:
     try:
         return decode_reply(payload)
     except MessageError:
-        return {"ok": False, "code": "bad_reply",
-                "message": payload[:200].decode("utf-8", "replace")}
+        return {
+            "ok": False,
+            "code": "bad_reply",
+            "message": payload[:200].decode("utf-8", "replace"),
+        }
 
 
 class Client:
@@ -61,9 +64,14 @@ class Client:
         connect_timeout: keep retrying to reach an endpoint this long [s].
     """
 
-    def __init__(self, connect: Sequence[str] = (DEFAULT_ENDPOINT,), robot: str = DEFAULT_ROBOT,
-                 config_file: str | None = None, mode: str = "client",
-                 connect_timeout: float = 0.0) -> None:
+    def __init__(
+        self,
+        connect: Sequence[str] = (DEFAULT_ENDPOINT,),
+        robot: str = DEFAULT_ROBOT,
+        config_file: str | None = None,
+        mode: str = "client",
+        connect_timeout: float = 0.0,
+    ) -> None:
         self.keys = Keys(robot)
         self.zenoh = ZenohConfig(mode=mode, connect=tuple(connect), config_file=config_file)
         deadline = time.monotonic() + connect_timeout
@@ -88,12 +96,21 @@ class Client:
 
     # --------------------------------------------------------------- queries
 
-    def query_raw(self, key: str, payload: bytes | None, timeout: float,
-                  target: zenoh.QueryTarget | None = None) -> list[tuple[bool, bytes]]:
+    def query_raw(
+        self,
+        key: str,
+        payload: bytes | None,
+        timeout: float,
+        target: zenoh.QueryTarget | None = None,
+    ) -> list[tuple[bool, bytes]]:
         """Every reply as (ok, payload)."""
         replies = self.session.get(
-            key, payload=payload, timeout=timeout, target=target,
-            consolidation=zenoh.ConsolidationMode.NONE)
+            key,
+            payload=payload,
+            timeout=timeout,
+            target=target,
+            consolidation=zenoh.ConsolidationMode.NONE,
+        )
         out = []
         for r in replies:
             if r.ok is not None:
@@ -102,34 +119,70 @@ class Client:
                 out.append((False, r.err.payload.to_bytes()))
         return out
 
-    def query(self, key: str, request: dict[str, Any] | None = None, timeout: float = 5.0,
-              as_json: bool = False) -> dict[str, Any]:
+    def query(
+        self,
+        key: str,
+        request: dict[str, Any] | None = None,
+        timeout: float = 5.0,
+        as_json: bool = False,
+    ) -> dict[str, Any]:
         """Send a request, return the reply map; raise ServiceError / Unreachable."""
         payload = None
         if request is not None:
-            payload = json.dumps(request).encode() if as_json else msgpack.packb(request, use_bin_type=True)
+            payload = (
+                json.dumps(request).encode()
+                if as_json
+                else msgpack.packb(request, use_bin_type=True)
+            )
         replies = self.query_raw(key, payload, timeout)
         if not replies:
-            raise Unreachable(f"nothing answers {key}: is the service running (grasp-hal launch)"
-                              f" with robot {self.keys.robot!r} on {', '.join(self.zenoh.connect)}?")
+            raise Unreachable(
+                f"nothing answers {key}: is the service running (grasp-hal launch)"
+                f" with robot {self.keys.robot!r} on {', '.join(self.zenoh.connect)}?"
+            )
         ok, body = replies[0]
         if not ok and body == b"Timeout":
             raise Unreachable(f"{key}: no reply within {timeout:g} s")
         reply = _decode(body)
         if not ok:
-            raise ServiceError(str(reply.get("code", "error")), str(reply.get("message", reply)), reply)
+            raise ServiceError(
+                str(reply.get("code", "error")), str(reply.get("message", reply)), reply
+            )
         return reply
 
-    def run(self, primitive: str, params: dict[str, Any] | None = None, timeout: float = 60.0,
-            **request: Any) -> dict[str, Any]:
+    def run(
+        self,
+        primitive: str,
+        params: dict[str, Any] | None = None,
+        timeout: float = 60.0,
+        cancel_on_timeout: bool = True,
+        **request: Any,
+    ) -> dict[str, Any]:
+        """Run a primitive; the reply once it ends. A goal still running when
+        `timeout` expires is cancelled (nobody would hear how it ends)."""
         body = dict(request)
         if params is not None:
             body["params"] = params
-        return self.query(self.keys.primitive(primitive), body, timeout=timeout)
+        try:
+            return self.query(self.keys.primitive(primitive), body, timeout=timeout)
+        except Unreachable as exc:
+            if cancel_on_timeout and "no reply within" in exc.message:
+                try:
+                    self.query(
+                        self.keys.cancel, {"reason": f"the client timed out after {timeout:g} s"}
+                    )
+                except ServiceError:
+                    pass
+            raise
 
-    def reset(self, object: str | dict[str, Any] | None = None, seed: int = 0,  # noqa: A002
-              perception_error: dict[str, Any] | None = None, timeout: float = 20.0,
-              **extra: Any) -> dict[str, Any]:
+    def reset(
+        self,
+        object: str | dict[str, Any] | None = None,
+        seed: int = 0,  # noqa: A002
+        perception_error: dict[str, Any] | None = None,
+        timeout: float = 20.0,
+        **extra: Any,
+    ) -> dict[str, Any]:
         req: dict[str, Any] = {"seed": seed, **extra}
         if object is not None:
             req["object"] = object
@@ -143,13 +196,20 @@ class Client:
     def hold(self, reason: str = "client", timeout: float = 5.0) -> dict[str, Any]:
         return self.query(self.keys.hold, {"reason": reason}, timeout=timeout)
 
-    def estop(self, release: bool = False, reason: str = "client", timeout: float = 5.0) -> list[dict[str, Any]]:
+    def estop(
+        self, release: bool = False, reason: str = "client", timeout: float = 5.0
+    ) -> list[dict[str, Any]]:
         """Every answer (driver and supervisor both serve `estop`); raises if none is ok."""
         req = {"release": True} if release else {"reason": reason}
-        replies = self.query_raw(self.keys.estop, msgpack.packb(req), timeout,
-                                 target=zenoh.QueryTarget.ALL)
-        bodies = [{"ok": ok, **_decode(b)} if b != b"Timeout" else
-                  {"ok": False, "code": "timeout", "message": "Timeout"} for ok, b in replies]
+        replies = self.query_raw(
+            self.keys.estop, msgpack.packb(req), timeout, target=zenoh.QueryTarget.ALL
+        )
+        bodies = [
+            {"ok": ok, **_decode(b)}
+            if b != b"Timeout"
+            else {"ok": False, "code": "timeout", "message": "Timeout"}
+            for ok, b in replies
+        ]
         if not any(b.get("ok") for b in bodies):
             raise Unreachable(f"nobody acknowledged the e-stop on {self.keys.estop}: {bodies}")
         return bodies
@@ -158,12 +218,16 @@ class Client:
         return self.query(self.keys.health, timeout=timeout)
 
     def driver_status(self, reset_stats: bool = False, timeout: float = 5.0) -> dict[str, Any]:
-        return self.query(self.keys.driver_status, {"reset_stats": True} if reset_stats else {},
-                          timeout=timeout)
+        return self.query(
+            self.keys.driver_status, {"reset_stats": True} if reset_stats else {}, timeout=timeout
+        )
 
     def controller_status(self, reset_stats: bool = False, timeout: float = 5.0) -> dict[str, Any]:
-        return self.query(self.keys.controller_status, {"reset_stats": True} if reset_stats else {},
-                          timeout=timeout)
+        return self.query(
+            self.keys.controller_status,
+            {"reset_stats": True} if reset_stats else {},
+            timeout=timeout,
+        )
 
     def cancel(self, timeout: float = 5.0) -> dict[str, Any]:
         return self.query(self.keys.cancel, timeout=timeout)
@@ -200,8 +264,9 @@ class Client:
     def subscribe(self, topic: str, callback: Callable[[zenoh.Sample], None]) -> zenoh.Subscriber:
         return self.session.declare_subscriber(self.keys.topic(topic), callback)
 
-    def wait_state(self, predicate: Callable[[StateMsg], bool] = lambda s: True,
-                   timeout: float = 5.0) -> StateMsg:
+    def wait_state(
+        self, predicate: Callable[[StateMsg], bool] = lambda s: True, timeout: float = 5.0
+    ) -> StateMsg:
         """The first state message for which `predicate` holds; TimeoutError otherwise."""
         found: list[StateMsg] = []
         done = threading.Event()

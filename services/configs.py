@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
+import os
 from typing import Any, TypeVar
 
 from services.zenoh_config import ZenohConfig
@@ -67,3 +69,14 @@ def load_json_arg(text: str, where: str) -> dict[str, Any]:
     if not isinstance(obj, dict):
         raise ConfigError(f"{where}: expected a JSON object")
     return obj
+
+
+def renice(increment: int) -> None:
+    """Change this process's scheduling priority (a real-time loop wants a negative one)."""
+    if increment:
+        try:
+            os.nice(increment)
+        except OSError as exc:
+            logging.getLogger(__name__).warning(
+                "nice %+d refused (%s): running at the default priority", increment, exc
+            )

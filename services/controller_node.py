@@ -1,7 +1,8 @@
 """The controller process: the engine stepped on every state, primitives as queryables.
 
-On each state message it publishes ``engine.step(state)`` on ``command`` from
-the subscriber callback (short: in lockstep the driver waits for it). A
+On each state message it publishes ``engine.step(state)`` on ``command``, from
+a stepping thread fed by a one-slot ring (newest state only: a step that runs
+late skips a state rather than falling behind; in lockstep the driver waits). A
 primitive request starts a goal at once (a second one gets ``busy``), arms an
 IDLE driver, and is answered when the goal ends, from a waiter thread that
 keeps the query. If the driver disappears (liveliness, or no state for
@@ -31,10 +32,17 @@ import zenoh
 from control.engine import Engine, EngineError
 from control.perception import parse_perception
 from hal.errors import MessageError
-from hal.messages import Mode, StateMsg, decode_reply, decode_state, encode_command, unpack
-from services.configs import ConfigError, from_dict, load_json_arg
+from hal.messages import (
+    Mode,
+    StateMsg,
+    decode_reply,
+    decode_state,
+    encode_command,
+    encode_reply,
+    unpack,
+)
+from services.configs import ConfigError, from_dict, load_json_arg, renice
 from services.keys import Keys
-from services.stats import Percentiles
 from services.replies import (
     MSGPACK,
     RequestError,
@@ -47,6 +55,7 @@ from services.replies import (
     payload_of,
     serve,
 )
+from services.stats import Percentiles
 from services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, open_session
 
 log = logging.getLogger("grasp.controller")
@@ -59,13 +68,16 @@ SUPERVISOR_LOST = "supervisor lost"
 
 @dataclass(frozen=True)
 class ControllerNodeConfig:
-    """Attributes:
+    """Config of the controller process.
+
+    Attributes:
         robot: robot id.
         primitives: ``module:ATTRIBUTE`` of the primitive registry (name -> function).
         dt: control period the engine integrates with [s] (the driver's).
         driver_lost_ms: no state this long during a goal aborts it [ms].
         arm_timeout_s: how long to wait for the driver to arm [s].
         supervised: exit when the parent supervisor disappears.
+        nice: scheduling priority change at start (negative: more CPU; needs privileges).
         zenoh: how to join the network.
     """
 
@@ -75,18 +87,29 @@ class ControllerNodeConfig:
     driver_lost_ms: float = 100.0
     arm_timeout_s: float = 2.0
     supervised: bool = False
-    zenoh: ZenohConfig = field(default_factory=lambda: ZenohConfig(
-        mode="peer", listen=("tcp/127.0.0.1:0",), connect=(DEFAULT_ENDPOINT,)))
+    nice: int = 0
+    zenoh: ZenohConfig = field(
+        default_factory=lambda: ZenohConfig(
+            mode="peer", listen=("tcp/127.0.0.1:0",), connect=(DEFAULT_ENDPOINT,)
+        )
+    )
 
     def __post_init__(self) -> None:
         Keys(self.robot)
         if not isinstance(self.primitives, str) or ":" not in self.primitives:
             raise ValueError(f"primitives: expected 'module:ATTRIBUTE', got {self.primitives!r}")
-        for name, lo, hi in (("dt", 1e-4, 0.1), ("driver_lost_ms", 5.0, 60_000.0),
-                             ("arm_timeout_s", 0.05, 60.0)):
+        for name, lo, hi in (
+            ("dt", 1e-4, 0.1),
+            ("driver_lost_ms", 5.0, 60_000.0),
+            ("arm_timeout_s", 0.05, 60.0),
+        ):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or not lo <= v <= hi:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or not lo <= v <= hi
+            ):
                 raise ValueError(f"{name}: expected a number in [{lo}, {hi}], got {v!r}")
 
 
@@ -113,6 +136,7 @@ class ControllerNode:
         self.bad_states = 0
         self.step_errors = 0
         self.states = 0
+        self.skipped = 0  # states never stepped because a newer one was waiting
         self.step_time = Percentiles()  # decode + step + encode + put [s]
         self.gap = Percentiles()  # between state arrivals [s]
         self.perception_msg: dict[str, Any] | None = None
@@ -123,6 +147,20 @@ class ControllerNode:
 
     # ------------------------------------------------------------- the tick
 
+    def _state_loop(self) -> None:
+        sub = self._state_sub
+        while not self.stop.is_set():
+            try:
+                sample = sub.recv()
+            except zenoh.ZError:  # the session closed under us
+                return
+            if self.stop.is_set():
+                return
+            try:
+                self._on_state(sample)
+            except Exception:  # keep stepping: one bad tick must not end the loop
+                log.exception("state handling failed")
+
     def _on_state(self, sample: zenoh.Sample) -> None:
         t = time.monotonic()
         try:
@@ -132,6 +170,12 @@ class ControllerNode:
             if self.bad_states < 5:
                 log.warning("bad state dropped: %s", exc)
             return
+        prev = self.last_state
+        if prev is not None and state.seq > prev.seq + 1:
+            self.skipped += state.seq - prev.seq - 1  # realtime and late: the newest state wins
+        if prev is not None and prev.mode == Mode.ACTIVE and state.mode == Mode.IDLE:
+            # the engine would wait for a re-arm; a goal interrupted by a reset ends here
+            self._abort("aborted: the driver went IDLE (a trial reset?)")
         try:
             with self.lock:
                 cmd = self.engine.step(state)
@@ -166,8 +210,11 @@ class ControllerNode:
             request, as_json = parse_request(query, f"primitive/{name}")
             age_ms = (time.monotonic() - self.last_state_at) * 1e3
             if self.last_state is not None and age_ms > self.config.driver_lost_ms:
-                raise RequestError("not_ready", f"no state from the driver for {age_ms:.0f} ms: "
-                                                "is it running?")
+                raise RequestError(
+                    "not_ready", f"no state from the driver for {age_ms:.0f} ms: is it running?"
+                )
+            if self.perception_msg is None and "perceived" not in request:
+                self._fetch_perception(timeout=0.5)  # in case the topic message was missed
             with self.lock:
                 goal_id = self.engine.start(name, request)
         except RequestError as exc:
@@ -181,8 +228,13 @@ class ControllerNode:
             finish(query, RequestError("internal", f"{name}: {type(exc).__name__}: {exc}"), as_json)
             return
         log.info("goal %s: %s started", goal_id, name)
-        t = threading.Thread(target=self._wait_goal, args=(query, goal_id, as_json),
-                             name=f"goal-{goal_id}", daemon=True)
+        self._event({"event": "started", "goal_id": goal_id, "primitive": name, "request": request})
+        t = threading.Thread(
+            target=self._wait_goal,
+            args=(query, goal_id, as_json),
+            name=f"goal-{goal_id}",
+            daemon=True,
+        )
         self._waiters = [w for w in self._waiters if w.is_alive()] + [t]
         t.start()
 
@@ -192,26 +244,47 @@ class ControllerNode:
             err = self._arm_driver()
             if err is not None:
                 self._abort(f"arm failed: {err}")
-                finish(query, RequestError("not_ready", f"cannot arm the driver: {err}",
-                                           goal_id=goal_id), as_json)
+                finish(
+                    query,
+                    RequestError("not_ready", f"cannot arm the driver: {err}", goal_id=goal_id),
+                    as_json,
+                )
                 return
         while (result := self.engine.result(goal_id)) is None:
             time.sleep(0.005)
-        log.info("goal %s: %s %s %s", goal_id, result.get("stage"),
-                 "succeeded" if result.get("success") else "failed", result.get("reason", ""))
+        log.info(
+            "goal %s: %s %s %s",
+            goal_id,
+            result.get("stage"),
+            "succeeded" if result.get("success") else "failed",
+            result.get("reason", ""),
+        )
+        self._event({"event": "finished", **result})
         reason = str(result.get("reason", ""))
-        for prefix, code in ((DRIVER_LOST, "driver_lost"), (SHUTDOWN, "shutdown"),
-                             (SUPERVISOR_LOST, "supervisor_lost")):
+        for prefix, code in (
+            (DRIVER_LOST, "driver_lost"),
+            (SHUTDOWN, "shutdown"),
+            (SUPERVISOR_LOST, "supervisor_lost"),
+        ):
             if result.get("stage") == "aborted" and reason.startswith(prefix):
                 finish(query, RequestError(code, reason, result=result, goal_id=goal_id), as_json)
                 return
         finish(query, result, as_json)
 
+    def _event(self, body: dict[str, Any]) -> None:
+        try:
+            self.events_pub.put(encode_reply({"wall": time.time(), **body}, as_json=False))
+        except Exception as exc:  # events are for recording: never fail a goal for them
+            log.warning("event not published: %s", exc)
+
     def _arm_driver(self) -> str | None:
         """Arm the driver; None when it is ACTIVE, else why not."""
         try:
-            replies = list(self.session.get(self.keys.arm, payload=msgpack.packb({}),
-                                            timeout=self.config.arm_timeout_s))
+            replies = list(
+                self.session.get(
+                    self.keys.arm, payload=msgpack.packb({}), timeout=self.config.arm_timeout_s
+                )
+            )
         except Exception as exc:
             return f"{type(exc).__name__}: {exc}"
         if not replies:
@@ -239,22 +312,35 @@ class ControllerNode:
             only_keys(req, set(), "series")
             series = self.engine.series(goal_id)
             if series is None:
-                raise RequestError("not_found", f"series: no finished goal {goal_id!r} (the newest 20 are kept)")
+                raise RequestError(
+                    "not_found", f"series: no finished goal {goal_id!r} (the newest 20 are kept)"
+                )
             return {"goal_id": goal_id, "series": series}
+
         serve(query, "series", handler)
 
     def _status(self, req: dict[str, Any]) -> dict[str, Any]:
         only_keys(req, {"reset_stats"}, "controller/status")
         if get_bool(req, "reset_stats", "controller/status"):
             self.step_time, self.gap, self.states = Percentiles(), Percentiles(), 0
+            self.skipped = 0
         s = self.last_state
-        return {"pid": os.getpid(), "busy": self.engine.busy, "states": self.states,
-                "bad_states": self.bad_states, "step_errors": self.step_errors,
-                "driver_mode": None if s is None else s.mode.value,
-                "state_age_ms": round((time.monotonic() - self.last_state_at) * 1e3, 3) if s else None,
-                "perception": None if self.perception_msg is None else self.perception_msg.get("object"),
-                "primitives": sorted(self.engine.primitives),
-                "step_us": self.step_time.summary(1e6), "state_gap_us": self.gap.summary(1e6)}
+        return {
+            "pid": os.getpid(),
+            "busy": self.engine.busy,
+            "states": self.states,
+            "skipped": self.skipped,
+            "bad_states": self.bad_states,
+            "step_errors": self.step_errors,
+            "driver_mode": None if s is None else s.mode.value,
+            "state_age_ms": round((time.monotonic() - self.last_state_at) * 1e3, 3) if s else None,
+            "perception": None
+            if self.perception_msg is None
+            else self.perception_msg.get("object"),
+            "primitives": sorted(self.engine.primitives),
+            "step_us": self.step_time.summary(1e6),
+            "state_gap_us": self.gap.summary(1e6),
+        }
 
     def _perception(self, req: dict[str, Any]) -> dict[str, Any]:
         only_keys(req, set(), "perception")
@@ -275,10 +361,11 @@ class ControllerNode:
         self.perception_msg = msg
         log.info("perception: %s at %s", msg.get("object"), msg.get("perceived", {}).get("pos"))
 
-    def _fetch_perception(self) -> None:
-        """A restarted controller takes the driver's copy of the latest scene."""
+    def _fetch_perception(self, timeout: float = 2.0) -> None:
+        """The driver's copy of the latest scene (for a restarted controller, or a
+        topic message lost while the peers were still meeting)."""
         try:
-            for r in self.session.get(self.keys.driver_perception, timeout=2.0):
+            for r in self.session.get(self.keys.driver_perception, timeout=timeout):
                 if r.ok is not None and self.perception_msg is None:
                     msg = decode_reply(r.ok.payload.to_bytes())
                     msg.pop("ok", None)
@@ -309,36 +396,66 @@ class ControllerNode:
         self.session = session
         k = self.keys
         self.cmd_pub = session.declare_publisher(
-            k.command, encoding=MSGPACK, express=True, priority=zenoh.Priority.REAL_TIME,
-            congestion_control=zenoh.CongestionControl.DROP)
+            k.command,
+            encoding=MSGPACK,
+            express=True,
+            priority=zenoh.Priority.REAL_TIME,
+            congestion_control=zenoh.CongestionControl.DROP,
+        )
+        self.events_pub = session.declare_publisher(k.events, encoding=MSGPACK)
+        # the newest state only: a slow step skips states instead of falling behind
+        self._state_sub = session.declare_subscriber(k.state, zenoh.handlers.RingChannel(1))
+        stepper = threading.Thread(target=self._state_loop, name="step", daemon=True)
+        stepper.start()
         self._decl: list[Any] = [
-            session.declare_subscriber(k.state, self._on_state),
             session.declare_subscriber(k.perception, self._on_perception),
             session.declare_queryable(k.primitive_any, self._on_primitive, complete=True),
-            session.declare_queryable(k.cancel, lambda q: serve(q, "cancel", self._cancel), complete=True),
+            session.declare_queryable(
+                k.cancel, lambda q: serve(q, "cancel", self._cancel), complete=True
+            ),
             session.declare_queryable(k.series_any, self._on_series, complete=True),
-            session.declare_queryable(k.controller_status, lambda q: serve(q, "controller/status", self._status),
-                                      complete=True),
-            session.declare_queryable(k.perception, lambda q: serve(q, "perception", self._perception),
-                                      complete=True),
-            session.liveliness().declare_subscriber(k.alive("driver"), self._on_driver, history=True),
+            session.declare_queryable(
+                k.controller_status,
+                lambda q: serve(q, "controller/status", self._status),
+                complete=True,
+            ),
+            session.declare_queryable(
+                k.perception, lambda q: serve(q, "perception", self._perception), complete=True
+            ),
+            session.liveliness().declare_subscriber(
+                k.alive("driver"), self._on_driver, history=True
+            ),
         ]
         if self.config.supervised:
-            self._decl.append(session.liveliness().declare_subscriber(
-                k.alive("supervisor"), self._on_supervisor, history=True))
+            self._decl.append(
+                session.liveliness().declare_subscriber(
+                    k.alive("supervisor"), self._on_supervisor, history=True
+                )
+            )
         threading.Thread(target=self._fetch_perception, daemon=True).start()
         self._decl.append(session.liveliness().declare_token(k.alive("controller")))
-        log.info("controller ready: robot %s, primitives %s", self.config.robot,
-                 sorted(self.engine.primitives))
+        log.info(
+            "controller ready: robot %s, primitives %s",
+            self.config.robot,
+            sorted(self.engine.primitives),
+        )
         lost_s = self.config.driver_lost_ms / 1e3
         while not self.stop.wait(0.005):
-            if self.engine.busy and self.last_state_at and time.monotonic() - self.last_state_at > lost_s:
+            if (
+                self.engine.busy
+                and self.last_state_at
+                and time.monotonic() - self.last_state_at > lost_s
+            ):
                 self._abort(f"{DRIVER_LOST}: no state for {self.config.driver_lost_ms:.0f} ms")
             if self.config.supervised and os.getppid() != self._ppid:
                 self._orphaned("parent exited")
         self._abort(SHUTDOWN)
         for w in self._waiters:
             w.join(timeout=1.0)
+        # wake the stepper (blocked in recv) with a sample only this session sees
+        session.put(k.state, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        stepper.join(timeout=2.0)
+        self._decl.append(self._state_sub)
         for d in self._decl:  # no callback may run into a closed session
             try:
                 d.undeclare()
@@ -348,7 +465,8 @@ class ControllerNode:
 
 def main(config: ControllerNodeConfig, stop: threading.Event | None = None) -> int:
     stop = stop or threading.Event()
-    sys.setswitchinterval(0.0005)  # the state callback waits little for other threads
+    sys.setswitchinterval(0.0005)  # the stepping thread waits little for other threads
+    renice(config.nice)
     try:
         registry = load_registry(config.primitives)
     except ConfigError as exc:
@@ -362,13 +480,19 @@ def main(config: ControllerNodeConfig, stop: threading.Event | None = None) -> i
 
 
 def entry(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m services.controller_node", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m services.controller_node",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--json", default="{}", help="ControllerNodeConfig as JSON, or @FILE")
     ap.add_argument("--log", default="INFO")
     args = ap.parse_args(argv)
-    logging.basicConfig(level=args.log.upper(), stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.basicConfig(
+        level=args.log.upper(),
+        stream=sys.stderr,
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+    )
     try:
         config = from_dict(ControllerNodeConfig, load_json_arg(args.json, "--json"), "controller")
     except ConfigError as exc:
@@ -378,6 +502,7 @@ def entry(argv: list[str] | None = None) -> int:
 
     def handler(signum: int, _frame: Any) -> None:
         stop.set()
+
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
     return main(config, stop)

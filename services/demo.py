@@ -13,13 +13,19 @@ from services.supervisor import StartError, Supervisor, SupervisorConfig
 from services.zenoh_config import free_port
 
 
-def main(object_name: str = "hammer", seed: int = 0, timeout: float = 300.0,
-         clock: str = "lockstep", primitive: str = "pick_and_place",
-         params: dict[str, Any] | None = None) -> int:
+def main(
+    object_name: str = "hammer",
+    seed: int = 0,
+    timeout: float = 300.0,
+    clock: str = "lockstep",
+    primitive: str = "pick_and_place",
+    params: dict[str, Any] | None = None,
+) -> int:
     """0 when the primitive succeeds, 1 when it fails, 2 when the stack did not come up."""
     ep = f"tcp/127.0.0.1:{free_port()}"
-    config = SupervisorConfig(listen=(ep,), clock=clock, driver_config={"object": object_name},
-                              log_level="WARNING")
+    config = SupervisorConfig(
+        listen=(ep,), clock=clock, driver_config={"object": object_name}, log_level="WARNING"
+    )
     sup = Supervisor(config)
     try:
         try:
@@ -27,12 +33,14 @@ def main(object_name: str = "hammer", seed: int = 0, timeout: float = 300.0,
         except StartError as exc:
             print(f"grasp-hal demo: {exc}", file=sys.stderr)
             return 2
-        print(f"demo: stack up on {ep} ({clock}); resetting a trial: {object_name}, seed {seed}",
-              file=sys.stderr)
+        print(
+            f"demo: stack up on {ep} ({clock}); resetting a trial: {object_name}, seed {seed}",
+            file=sys.stderr,
+        )
         with Client([ep]) as c:
             trial = c.reset(object=object_name, seed=seed)
-            print(f"demo: object at {_fmt(trial['true']['pos'])} (perceived {_fmt(trial['perceived']['pos'])})",
-                  file=sys.stderr)
+            true, seen = _fmt(trial["true"]["pos"]), _fmt(trial["perceived"]["pos"])
+            print(f"demo: object at {true} (perceived {seen})", file=sys.stderr)
             t0 = time.monotonic()
             try:
                 reply = c.run(primitive, params=params, timeout=timeout)

@@ -36,7 +36,9 @@ CLOCKS = ("realtime", "lockstep")
 
 @dataclass(frozen=True)
 class CoreConfig:
-    """Attributes:
+    """Config of the driver's lifecycle and enforcement.
+
+    Attributes:
         clock: ``realtime`` (watchdog in wall time) or ``lockstep`` (in ticks).
         control_period: one tick [s].
         watchdog: longest time without a fresh command while ACTIVE [s].
@@ -53,7 +55,12 @@ class CoreConfig:
             raise ValueError(f"clock: {self.clock!r} is not one of {list(CLOCKS)}")
         for name in ("control_period", "watchdog"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or v <= 0
+            ):
                 raise ValueError(f"{name}: expected a positive number of seconds, got {v!r}")
 
     @property
@@ -86,7 +93,8 @@ class DriverCore:
         self.cmd_seq = -1  # seq of the last command applied
         self.count = Counters()
         self.last_robot: RobotState | None = None
-        self._last_hand: HandCommand | None = None
+        self._last_hand: HandCommand | None = None  # the controller's, before the guard
+        self._sent_hand: HandCommand | None = None  # what the hand was last sent
         self._fresh_at = 0.0  # when the last fresh command was applied (or the arm)
         self._ticks_without = 0
         self.trial: dict[str, Any] | None = None
@@ -97,8 +105,11 @@ class DriverCore:
     def arm(self, release: bool = False, now: float = 0.0) -> dict[str, Any]:
         """Re-arm: IDLE/HOLD/FAULT -> ACTIVE; ESTOP only with `release`."""
         if self.mode == Mode.ESTOP and not release:
-            raise RequestError("estop", f"e-stop latched ({self.reason}); release it first: "
-                                        "arm with {\"release\": true} or estop with {\"release\": true}")
+            raise RequestError(
+                "estop",
+                f"e-stop latched ({self.reason}); release it first: "
+                'arm with {"release": true} or estop with {"release": true}',
+            )
         if self.mode == Mode.ACTIVE:
             return {"mode": self.mode.value, "armed_at": self.arm_seq, "note": "already active"}
         try:
@@ -139,17 +150,23 @@ class DriverCore:
             self._enter(Mode.FAULT, reason)
 
     def reset_trial(self, **kwargs: Any) -> dict[str, Any]:
-        """Sim only: robot to READY, object placed; the driver goes IDLE."""
+        """Sim only: robot to READY, object placed; the driver goes IDLE.
+
+        A refused request (unknown object, bad perception error) changes nothing."""
         fn = getattr(self.driver, "reset_trial", None)
         if fn is None:
-            raise RequestError("unsupported", f"reset: the {type(self.driver).__name__} has no trials (sim only)")
+            raise RequestError(
+                "unsupported", f"reset: the {type(self.driver).__name__} has no trials (sim only)"
+            )
         if self.mode == Mode.ESTOP:
-            raise RequestError("estop", f"reset refused: e-stop latched ({self.reason}); release it first")
-        self._enter(Mode.IDLE, "")
+            raise RequestError(
+                "estop", f"reset refused: e-stop latched ({self.reason}); release it first"
+            )
         try:
             trial = fn(**kwargs)
         except (ValueError, TypeError, HalError) as exc:
             raise RequestError("bad_request", f"reset: {exc}") from None
+        self._enter(Mode.IDLE, "")
         self.trial = trial
         self.last_robot = self.driver.read()
         return trial
@@ -161,7 +178,9 @@ class DriverCore:
             except Exception as exc:
                 log.error("deactivate failed: %s", exc)
         if mode != self.mode or reason:
-            log.warning("mode %s -> %s%s", self.mode.value, mode.value, f" ({reason})" if reason else "")
+            log.warning(
+                "mode %s -> %s%s", self.mode.value, mode.value, f" ({reason})" if reason else ""
+            )
         self.mode, self.reason, self.note = mode, reason, ""
 
     # ---------------------------------------------------------------- tick
@@ -184,13 +203,22 @@ class DriverCore:
             robot = self.last_robot  # type: ignore[assignment]
         else:
             if self.mode == Mode.ACTIVE:
-                why = arm_violation(robot, self.config.limits) or force_violation(robot, self.config.limits)
+                why = arm_violation(robot, self.config.limits) or force_violation(
+                    robot, self.config.limits
+                )
                 if why:
                     self._enter(Mode.HOLD, why)
         self.seq += 1
         reason = self.reason if self.mode != Mode.ACTIVE else self.note
-        return StateMsg(seq=self.seq, mode=self.mode, robot=robot, reason=reason,
-                        cmd_seq=self.cmd_seq, missed=self.count.missed, clamped=self.count.clamped)
+        return StateMsg(
+            seq=self.seq,
+            mode=self.mode,
+            robot=robot,
+            reason=reason,
+            cmd_seq=self.cmd_seq,
+            missed=self.count.missed,
+            clamped=self.count.clamped,
+        )
 
     def _apply(self, cmd: CommandMsg | None, now: float) -> None:
         fresh = cmd is not None and cmd.seq > self.cmd_seq and cmd.seq >= self.arm_seq
@@ -209,8 +237,11 @@ class DriverCore:
             self.count.missed += 1
             self._ticks_without += 1
             if self._watchdog_expired(now):
-                ms = (now - self._fresh_at) * 1e3 if self.config.clock == "realtime" else \
-                    self._ticks_without * self.config.control_period * 1e3
+                ms = (
+                    (now - self._fresh_at) * 1e3
+                    if self.config.clock == "realtime"
+                    else self._ticks_without * self.config.control_period * 1e3
+                )
                 self._enter(Mode.HOLD, f"watchdog: no command for {ms:.0f} ms")
                 return
             self._guard_hand_only()
@@ -219,7 +250,8 @@ class DriverCore:
         self._fresh_at, self._ticks_without = now, 0
         try:
             if self.driver.lifecycle is not Lifecycle.ACTIVE:
-                self.driver.activate()
+                self.driver.activate()  # the devices restart from the measured state
+                self._sent_hand = None
             self.driver.arm.command_torque(ArmCommand(tau=tau))
             self._last_hand = cmd.hand
             self._command_hand(cmd.hand)
@@ -240,33 +272,53 @@ class DriverCore:
         r = self.last_robot
         assert r is not None
         guarded, self.note = guard_hand(hand_cmd, r.hand, r.strain, self.config.limits)
-        self.driver.hand.command(guarded)
+        self._send_hand(guarded)
 
     def _guard_hand_only(self) -> None:
         """Between fresh commands the strain guard still applies every tick."""
         if self._last_hand is None or self.driver.lifecycle is not Lifecycle.ACTIVE:
             return
-        r = self.last_robot
-        assert r is not None
-        guarded, note = guard_hand(self._last_hand, r.hand, r.strain, self.config.limits)
-        self.note = note
-        if guarded is not self._last_hand:
-            try:
-                self.driver.hand.command(guarded)
-            except Exception as exc:
-                self.fault(f"command failed: {type(exc).__name__}: {exc}")
+        try:
+            self._command_hand(self._last_hand)
+        except Exception as exc:
+            self.fault(f"command failed: {type(exc).__name__}: {exc}")
+
+    def _send_hand(self, cmd: HandCommand) -> None:
+        """Send to the hand unless it is what the hand already has (saves a bus
+        round trip on the real hand, and time on every tick)."""
+        last = self._sent_hand
+        if (
+            last is not None
+            and last.mode == cmd.mode
+            and np.array_equal(last.value, cmd.value)
+            and np.array_equal(last.max_velocity, cmd.max_velocity)
+            and np.array_equal(last.max_torque, cmd.max_torque)
+        ):
+            return
+        self.driver.hand.command(cmd)
+        self._sent_hand = cmd
 
     # ------------------------------------------------------------ reporting
 
     def status(self) -> dict[str, Any]:
         c = self.count
         return {
-            "mode": self.mode.value, "reason": self.reason, "note": self.note,
-            "seq": self.seq, "cmd_seq": self.cmd_seq, "armed_at": self.arm_seq,
-            "lifecycle": self.driver.lifecycle.value, "clock": self.config.clock,
+            "mode": self.mode.value,
+            "reason": self.reason,
+            "note": self.note,
+            "seq": self.seq,
+            "cmd_seq": self.cmd_seq,
+            "armed_at": self.arm_seq,
+            "lifecycle": self.driver.lifecycle.value,
+            "clock": self.config.clock,
             "control_period": self.config.control_period,
             "watchdog_ms": self.config.watchdog * 1e3,
-            "ticks": c.ticks, "applied": c.applied, "missed": c.missed, "clamped": c.clamped,
-            "stale": c.stale, "nonfinite": c.nonfinite, "faults": c.faults,
+            "ticks": c.ticks,
+            "applied": c.applied,
+            "missed": c.missed,
+            "clamped": c.clamped,
+            "stale": c.stale,
+            "nonfinite": c.nonfinite,
+            "faults": c.faults,
             "q": None if self.last_robot is None else np.asarray(self.last_robot.arm.q).tolist(),
         }

@@ -30,7 +30,7 @@ import zenoh
 from hal.driver import Driver, create_driver
 from hal.errors import ConfigurationError, MessageError
 from hal.messages import MAX_MESSAGE_BYTES, CommandMsg, Mode, decode_command, encode_state
-from services.configs import ConfigError, from_dict, load_json_arg
+from services.configs import ConfigError, from_dict, load_json_arg, renice
 from services.driver_core import CLOCKS, CoreConfig, DriverCore
 from services.keys import Keys
 from services.replies import (
@@ -53,11 +53,15 @@ log = logging.getLogger("grasp.driver")
 
 EXIT_CONFIG = 2
 EXIT_DRIVER = 3
+#: Commands kept for the loop to decode between two ticks (normally one).
+MAX_PENDING = 32
 
 
 @dataclass(frozen=True)
 class DriverNodeConfig:
-    """Attributes:
+    """Config of the driver process.
+
+    Attributes:
         robot: robot id (the ``grasp/<robot>/`` prefix).
         driver: registered HAL driver name (``sim``, ``barrett``).
         driver_config: keyword config of the driver (e.g. the sim's ``object``).
@@ -68,6 +72,7 @@ class DriverNodeConfig:
         position_tolerance: joint range overshoot that forces HOLD [rad].
         supervised: HOLD, then exit, when the parent supervisor disappears.
         orphan_grace_s: time in HOLD before exiting once orphaned [s].
+        nice: scheduling priority change at start (negative: more CPU; needs privileges).
         zenoh: how to join the network.
     """
 
@@ -81,8 +86,12 @@ class DriverNodeConfig:
     position_tolerance: float = 0.05
     supervised: bool = False
     orphan_grace_s: float = 1.0
-    zenoh: ZenohConfig = field(default_factory=lambda: ZenohConfig(
-        mode="peer", listen=("tcp/127.0.0.1:0",), connect=(DEFAULT_ENDPOINT,)))
+    nice: int = 0
+    zenoh: ZenohConfig = field(
+        default_factory=lambda: ZenohConfig(
+            mode="peer", listen=("tcp/127.0.0.1:0",), connect=(DEFAULT_ENDPOINT,)
+        )
+    )
 
     def __post_init__(self) -> None:
         Keys(self.robot)
@@ -90,12 +99,20 @@ class DriverNodeConfig:
             raise ValueError(f"clock: {self.clock!r} is not one of {list(CLOCKS)}")
         if not isinstance(self.driver_config, dict):
             raise ValueError("driver_config: expected a map of the driver's keyword arguments")
-        for name, lo, hi in (("watchdog_ms", 1.0, 10_000.0), ("lockstep_wait_s", 0.001, 60.0),
-                             ("force_limit_n", 1.0, 10_000.0), ("position_tolerance", 0.0, 1.0),
-                             ("orphan_grace_s", 0.0, 60.0)):
+        for name, lo, hi in (
+            ("watchdog_ms", 1.0, 10_000.0),
+            ("lockstep_wait_s", 0.001, 60.0),
+            ("force_limit_n", 1.0, 10_000.0),
+            ("position_tolerance", 0.0, 1.0),
+            ("orphan_grace_s", 0.0, 60.0),
+        ):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or not lo <= v <= hi:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or not lo <= v <= hi
+            ):
                 raise ValueError(f"{name}: expected a number in [{lo}, {hi}], got {v!r}")
 
 
@@ -108,18 +125,30 @@ class DriverNode:
         self.driver = driver
         self.stop = stop
         self.period = float(driver.control_period)
-        limits = SafetyLimits(force_limit=config.force_limit_n,
-                              position_tolerance=config.position_tolerance)
-        self.core = DriverCore(driver, CoreConfig(clock=config.clock, control_period=self.period,
-                                                  watchdog=config.watchdog_ms / 1e3, limits=limits))
-        self.requests: queue.SimpleQueue[tuple[str, Any, dict[str, Any], bool]] = queue.SimpleQueue()
+        limits = SafetyLimits(
+            force_limit=config.force_limit_n, position_tolerance=config.position_tolerance
+        )
+        self.core = DriverCore(
+            driver,
+            CoreConfig(
+                clock=config.clock,
+                control_period=self.period,
+                watchdog=config.watchdog_ms / 1e3,
+                limits=limits,
+            ),
+        )
+        self.requests: queue.SimpleQueue[tuple[str, Any, dict[str, Any], bool]] = (
+            queue.SimpleQueue()
+        )
         self.wake = threading.Event()
         self._lock = threading.Lock()
         self._newest: CommandMsg | None = None  # newest decoded command
-        self._newest_raw: bytes | None = None  # newer, not yet decoded
+        self._pending: list[bytes] = []  # received, not yet decoded
         self._newest_seq = -1
-        self._bad: list[bytes] = []
+        self.conflicts = 0
+        self.superseded = 0
         self._published = -1  # seq of the last state published
+        self.received = 0  # commands with a readable seq
         self.dropped = 0
         self.future = 0
         self.last_drop = ""
@@ -138,46 +167,51 @@ class DriverNode:
     # -------------------------------------------------------- zenoh callbacks
 
     def _on_command(self, sample: zenoh.Sample) -> None:
-        """Keep only the newest command's bytes (decoded by the loop: a short callback)."""
+        """Queue the bytes of every command (the loop decodes them: a short
+        callback, no GIL contention with the tick; each bad one is counted)."""
         t = time.monotonic()
         raw = sample.payload.to_bytes()
         seq = _peek_seq(raw)
-        if seq is None:
-            with self._lock:
-                self._bad.append(raw)  # decoded by the loop, for the error message
-            return
-        if seq > self._published:
-            self.future += 1  # answers a state never published: a rogue or confused sender
-            self.last_drop = f"command.seq {seq} answers no published state (last {self._published})"
-            return
-        i = seq % self._ring
         with self._lock:
+            if len(self._pending) >= MAX_PENDING:  # a flood: drop without decoding
+                self.dropped += 1
+                self.last_drop = f"command flood: more than {MAX_PENDING} commands in one tick"
+                return
+            if seq is None:
+                self._pending.append(raw)  # decoded by the loop for its error message
+                return
+            self.received += 1
+            if seq > self._published:
+                self.future += 1  # answers a state never published: a rogue or confused sender
+                self.last_drop = (
+                    f"command.seq {seq} answers no published state (last {self._published})"
+                )
+                return
             if seq > self._newest_seq:
-                self._newest_seq, self._newest_raw = seq, raw
+                self._newest_seq = seq
+                i = seq % self._ring
                 if self._pub_seq[i] == seq:
                     self.latency.add(t - self._pub_t[i])
+            self._pending.append(raw)
         self.wake.set()
 
     def _take_command(self) -> CommandMsg | None:
-        """The newest command, decoded; a bad one is dropped and counted, never applied."""
+        """The newest valid command; a bad one is dropped and counted, never applied."""
         with self._lock:
-            raw, self._newest_raw = self._newest_raw, None
-            bad, self._bad = self._bad, []
-        for b in bad:
-            self._drop(b)
-        if raw is not None:
+            pending, self._pending = self._pending, []
+        for raw in pending:
             try:
-                self._newest = decode_command(raw)
+                cmd = decode_command(raw)
             except MessageError as exc:
                 self._count_drop(exc)
+                continue
+            if self._newest is not None and cmd.seq < self._newest.seq:
+                self.superseded += 1  # arrived after a newer one
+                continue
+            if self._newest is not None and cmd.seq == self._newest.seq:
+                self.conflicts += 1  # two valid commands for one state: two writers
+            self._newest = cmd
         return self._newest
-
-    def _drop(self, raw: bytes) -> None:
-        try:
-            decode_command(raw)
-            self._count_drop(MessageError("command: no valid seq"))
-        except MessageError as exc:
-            self._count_drop(exc)
 
     def _count_drop(self, exc: Exception) -> None:
         self.dropped += 1
@@ -187,13 +221,22 @@ class DriverNode:
 
     def _on_query(self, kind: str) -> Any:
         def handler(query: zenoh.Query) -> None:
+            what = kind
             try:
                 request, as_json = parse_request(query, kind)
             except RequestError as exc:
-                finish(query, exc, looks_json(payload_of(query)))
-                return
-            self.requests.put((kind, query, request, as_json))
+                if kind != "estop":
+                    finish(query, exc, looks_json(payload_of(query)))
+                    return
+                # a malformed e-stop request still stops the robot (fail safe)
+                what, request, as_json = (
+                    "estop_bad",
+                    {"error": exc.message},
+                    looks_json(payload_of(query)),
+                )
+            self.requests.put((what, query, request, as_json))
             self.wake.set()
+
         return handler
 
     def _on_estop_topic(self, sample: zenoh.Sample) -> None:
@@ -205,7 +248,9 @@ class DriverNode:
         if sample.kind == zenoh.SampleKind.PUT:
             self._supervisor_seen = True
         elif self._supervisor_seen:
-            self.requests.put(("parent_lost", None, {"reason": "supervisor lost (liveliness)"}, False))
+            self.requests.put(
+                ("parent_lost", None, {"reason": "supervisor lost (liveliness)"}, False)
+            )
             self.wake.set()
 
     # ------------------------------------------------------------- requests
@@ -238,12 +283,26 @@ class DriverNode:
             return core.arm(release=release, now=now)
         if kind == "hold":
             only_keys(req, {"reason"}, "hold")
-            return core.hold("hold requested: " + (get_str(req, "reason", "hold") or "no reason given"))
-        if kind == "estop":
-            only_keys(req, {"release", "reason"}, "estop")
-            if get_bool(req, "release", "estop"):
+            return core.hold(
+                "hold requested: " + (get_str(req, "reason", "hold") or "no reason given")
+            )
+        if kind in ("estop", "estop_bad"):
+            try:
+                if kind == "estop_bad":
+                    raise RequestError("bad_request", req["error"])
+                only_keys(req, {"release", "reason"}, "estop")
+                release = get_bool(req, "release", "estop")
+                reason = get_str(req, "reason", "estop") or "requested"
+            except RequestError as exc:
+                core.estop(f"e-stop: malformed request ({exc.message})")
+                raise RequestError(
+                    "bad_request",
+                    f"{exc.message}; e-stop engaged anyway (a malformed e-stop request fails safe)",
+                    by="driver",
+                    mode="estop",
+                ) from None
+            if release:
                 return {"by": "driver", **core.release()}
-            reason = get_str(req, "reason", "estop") or "requested"
             return {"by": "driver", **core.estop(f"e-stop: {reason}")}
         if kind == "estop_topic":
             core.estop(f"e-stop (topic): {req.get('reason') or 'requested'}")
@@ -282,16 +341,22 @@ class DriverNode:
         kwargs: dict[str, Any] = {"seed": get_int(req, "seed", "sim/reset", 0)}
         if "object" in req:
             if not isinstance(req["object"], (str, dict)):
-                raise RequestError("bad_request", "sim/reset.object: expected a library name or a spec map")
+                raise RequestError(
+                    "bad_request", "sim/reset.object: expected a library name or a spec map"
+                )
             kwargs["object"] = req["object"]
         if "perception_error" in req:
-            if req["perception_error"] is not None and not isinstance(req["perception_error"], dict):
+            if req["perception_error"] is not None and not isinstance(
+                req["perception_error"], dict
+            ):
                 raise RequestError("bad_request", "sim/reset.perception_error: expected a map")
             kwargs["perception_error"] = req["perception_error"]
         if "position" in req:
             p = req["position"]
             if not (isinstance(p, list) and len(p) == 2 and all(_finite(x) for x in p)):
-                raise RequestError("bad_request", "sim/reset.position: expected [x, y], finite numbers [m]")
+                raise RequestError(
+                    "bad_request", "sim/reset.position: expected [x, y], finite numbers [m]"
+                )
             kwargs["position"] = (float(p[0]), float(p[1]))
         if "yaw" in req:
             if not _finite(req["yaw"]):
@@ -311,7 +376,9 @@ class DriverNode:
         name = get_str(req, "name", "sim/fault")
         value = req.get("value", True)
         if value is not None and (isinstance(value, float) or not isinstance(value, (bool, int))):
-            raise RequestError("bad_request", "sim/fault.value: expected true, a finger index or null")
+            raise RequestError(
+                "bad_request", "sim/fault.value: expected true, a finger index or null"
+            )
         try:
             fn(name, value)
         except ValueError as exc:
@@ -336,26 +403,47 @@ class DriverNode:
     def run(self, session: zenoh.Session) -> None:
         k = self.keys
         self.state_pub = session.declare_publisher(
-            k.state, encoding=MSGPACK, express=True, priority=zenoh.Priority.REAL_TIME,
-            congestion_control=zenoh.CongestionControl.DROP)
+            k.state,
+            encoding=MSGPACK,
+            express=True,
+            priority=zenoh.Priority.REAL_TIME,
+            congestion_control=zenoh.CongestionControl.DROP,
+        )
         self.perception_pub = session.declare_publisher(k.perception, encoding=MSGPACK)
         # keep every declaration referenced: a dropped token is undeclared
         self._decl: list[Any] = [
             session.declare_subscriber(k.command, self._on_command),
             session.declare_subscriber(k.estop, self._on_estop_topic),
         ]
-        served = [("arm", k.arm), ("hold", k.hold), ("estop", k.estop),
-                  ("status", k.driver_status), ("perception", k.driver_perception)]
+        served = [
+            ("arm", k.arm),
+            ("hold", k.hold),
+            ("estop", k.estop),
+            ("status", k.driver_status),
+            ("perception", k.driver_perception),
+        ]
         if hasattr(self.driver, "reset_trial"):
-            served += [("reset", k.sim_reset), ("fault", k.sim_fault), ("object_pose", k.sim_object_pose)]
+            served += [
+                ("reset", k.sim_reset),
+                ("fault", k.sim_fault),
+                ("object_pose", k.sim_object_pose),
+            ]
         for kind, key in served:
             self._decl.append(session.declare_queryable(key, self._on_query(kind), complete=True))
         if self.config.supervised:
-            self._decl.append(session.liveliness().declare_subscriber(
-                k.alive("supervisor"), self._on_supervisor, history=True))
+            self._decl.append(
+                session.liveliness().declare_subscriber(
+                    k.alive("supervisor"), self._on_supervisor, history=True
+                )
+            )
         self._decl.append(session.liveliness().declare_token(k.alive("driver")))
-        log.info("driver %s ready: robot %s, clock %s, period %.1f ms",
-                 self.config.driver, self.config.robot, self.config.clock, self.period * 1e3)
+        log.info(
+            "driver %s ready: robot %s, clock %s, period %.1f ms",
+            self.config.driver,
+            self.config.robot,
+            self.config.clock,
+            self.period * 1e3,
+        )
         self._deadline = time.monotonic()
         while not self.stop.is_set():
             if self._orphan_at is not None and time.monotonic() > self._orphan_at:
@@ -422,10 +510,19 @@ class DriverNode:
     def status(self) -> dict[str, Any]:
         return {
             **self.core.status(),
-            "driver": self.config.driver, "robot": self.config.robot, "pid": os.getpid(),
-            "dropped": self.dropped, "future": self.future, "last_drop": self.last_drop,
-            "overruns": self.overruns, "lockstep_missed": self.lockstep_missed,
-            "latency_us": self.latency.summary(1e6), "tick_us": self.tick_time.summary(1e6),
+            "driver": self.config.driver,
+            "robot": self.config.robot,
+            "pid": os.getpid(),
+            "received": self.received,
+            "dropped": self.dropped,
+            "future": self.future,
+            "conflicts": self.conflicts,
+            "superseded": self.superseded,
+            "last_drop": self.last_drop,
+            "overruns": self.overruns,
+            "lockstep_missed": self.lockstep_missed,
+            "latency_us": self.latency.summary(1e6),
+            "tick_us": self.tick_time.summary(1e6),
         }
 
 
@@ -472,6 +569,7 @@ SWITCH_INTERVAL = 0.0005
 def main(config: DriverNodeConfig, stop: threading.Event | None = None) -> int:
     stop = stop or threading.Event()
     sys.setswitchinterval(SWITCH_INTERVAL)
+    renice(config.nice)
     try:
         driver = build_driver(config)
     except ConfigurationError as exc:
@@ -490,18 +588,25 @@ def main(config: DriverNodeConfig, stop: threading.Event | None = None) -> int:
 def _install_signals(stop: threading.Event) -> None:
     def handler(signum: int, _frame: Any) -> None:
         stop.set()
+
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
 
 
 def entry(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m services.driver_node", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m services.driver_node",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--json", default="{}", help="DriverNodeConfig as JSON, or @FILE")
     ap.add_argument("--log", default="INFO")
     args = ap.parse_args(argv)
-    logging.basicConfig(level=args.log.upper(), stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.basicConfig(
+        level=args.log.upper(),
+        stream=sys.stderr,
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+    )
     try:
         config = from_dict(DriverNodeConfig, load_json_arg(args.json, "--json"), "driver")
     except ConfigError as exc:

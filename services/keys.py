@@ -67,6 +67,11 @@ class Keys:
         return self._k("perception")
 
     @property
+    def events(self) -> str:
+        """Controller -> all: msgpack goal events ({"event": "started"|"finished", ...})."""
+        return self._k("events")
+
+    @property
     def estop(self) -> str:
         """E-stop: driver and supervisor queryable, and a topic the driver listens to."""
         return self._k("estop")
@@ -141,8 +146,13 @@ class Keys:
 
     def topic(self, name: str) -> str:
         """A topic by its short name (for `grasp-hal echo`)."""
-        topics = {"state": self.state, "command": self.command,
-                  "perception": self.perception, "estop": self.estop}
+        topics = {
+            "events": self.events,
+            "state": self.state,
+            "command": self.command,
+            "perception": self.perception,
+            "estop": self.estop,
+        }
         if name not in topics:
             raise KeyExprError(f"topic: unknown {name!r}; one of {sorted(topics)}")
         return topics[name]

@@ -79,7 +79,9 @@ def finish(query: zenoh.Query, body: dict[str, Any] | RequestError, as_json: boo
             pass
 
 
-def serve(query: zenoh.Query, what: str, handler: Callable[[dict[str, Any]], dict[str, Any]]) -> None:
+def serve(
+    query: zenoh.Query, what: str, handler: Callable[[dict[str, Any]], dict[str, Any]]
+) -> None:
     """Decode, run `handler(request)`, reply and drop; any exception becomes an error reply."""
     as_json = looks_json(payload_of(query))
     try:
@@ -99,8 +101,9 @@ def serve(query: zenoh.Query, what: str, handler: Callable[[dict[str, Any]], dic
 def only_keys(request: dict[str, Any], allowed: set[str], what: str) -> None:
     unknown = sorted(set(request) - allowed)
     if unknown:
-        raise RequestError("bad_request",
-                           f"{what}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+        raise RequestError(
+            "bad_request", f"{what}: unknown key(s) {unknown}; allowed: {sorted(allowed)}"
+        )
 
 
 def get_bool(request: dict[str, Any], key: str, what: str, default: bool = False) -> bool:
@@ -110,24 +113,39 @@ def get_bool(request: dict[str, Any], key: str, what: str, default: bool = False
     return v
 
 
-def get_int(request: dict[str, Any], key: str, what: str, default: int,
-            lo: int = 0, hi: int = 2**31 - 1) -> int:
+def get_int(
+    request: dict[str, Any], key: str, what: str, default: int, lo: int = 0, hi: int = 2**31 - 1
+) -> int:
     v = request.get(key, default)
     if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-        raise RequestError("bad_request", f"{what}.{key}: expected an integer in {lo}..{hi}, got {v!r}")
+        raise RequestError(
+            "bad_request", f"{what}.{key}: expected an integer in {lo}..{hi}, got {v!r}"
+        )
     return v
 
 
-def get_str(request: dict[str, Any], key: str, what: str, default: str = "", max_len: int = 200) -> str:
+def get_str(
+    request: dict[str, Any], key: str, what: str, default: str = "", max_len: int = 200
+) -> str:
     v = request.get(key, default)
     if not isinstance(v, str) or len(v) > max_len:
-        raise RequestError("bad_request", f"{what}.{key}: expected a string of at most {max_len} characters")
+        raise RequestError(
+            "bad_request", f"{what}.{key}: expected a string of at most {max_len} characters"
+        )
     return v
 
 
-def get_float(request: dict[str, Any], key: str, what: str, default: float,
-              lo: float, hi: float) -> float:
+def get_float(
+    request: dict[str, Any], key: str, what: str, default: float, lo: float, hi: float
+) -> float:
     v = request.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-        raise RequestError("bad_request", f"{what}.{key}: expected a number in [{lo}, {hi}], got {v!r}")
+    if (
+        isinstance(v, bool)
+        or not isinstance(v, (int, float))
+        or not math.isfinite(v)
+        or not lo <= v <= hi
+    ):
+        raise RequestError(
+            "bad_request", f"{what}.{key}: expected a number in [{lo}, {hi}], got {v!r}"
+        )
     return float(v)

@@ -41,11 +41,18 @@ class SafetyLimits:
     def __post_init__(self) -> None:
         for name in ("position_tolerance", "outward_speed", "force_limit"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or v < 0
+            ):
                 raise ValueError(f"safety.{name}: expected a finite number >= 0, got {v!r}")
         lo, hi = self.strain_range
         if not 0 <= lo < hi <= 4095:
-            raise ValueError(f"safety.strain_range: need 0 <= lo < hi <= 4095, got {self.strain_range}")
+            raise ValueError(
+                f"safety.strain_range: need 0 <= lo < hi <= 4095, got {self.strain_range}"
+            )
 
 
 def clamp_torque(tau: np.ndarray, limits: SafetyLimits) -> tuple[np.ndarray | None, bool]:
@@ -64,13 +71,19 @@ def arm_violation(state: RobotState, limits: SafetyLimits) -> str | None:
     fast = np.abs(dq) > j.velocity
     if np.any(fast):
         i = int(np.argmax(np.abs(dq) - j.velocity))
-        return f"joint velocity: J{i + 1} {abs(dq[i]):.2f} rad/s above the limit {j.velocity[i]:.2f} rad/s"
+        return (
+            f"joint velocity: J{i + 1} {abs(dq[i]):.2f} rad/s"
+            f" above the limit {j.velocity[i]:.2f} rad/s"
+        )
     tol, v = limits.position_tolerance, limits.outward_speed
-    for i in range(len(q)):
-        below, above = j.lower[i] - q[i], q[i] - j.upper[i]
-        if below > tol or above > tol or (below > 0 and dq[i] < -v) or (above > 0 and dq[i] > v):
-            return (f"joint position: J{i + 1} {q[i]:.3f} rad outside "
-                    f"[{j.lower[i]:.2f}, {j.upper[i]:.2f}] rad")
+    below, above = j.lower - q, q - j.upper
+    bad = (below > tol) | (above > tol) | ((below > 0) & (dq < -v)) | ((above > 0) & (dq > v))
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        return (
+            f"joint position: J{i + 1} {q[i]:.3f} rad outside "
+            f"[{j.lower[i]:.2f}, {j.upper[i]:.2f}] rad"
+        )
     return None
 
 
@@ -94,8 +107,9 @@ def _opens(mode: HandMode, value: float, inner: float) -> bool:
     return mode == HandMode.IDLE
 
 
-def guard_hand(cmd: HandCommand, hand: HandState, strain: StrainReading,
-               limits: SafetyLimits) -> tuple[HandCommand, str]:
+def guard_hand(
+    cmd: HandCommand, hand: HandState, strain: StrainReading, limits: SafetyLimits
+) -> tuple[HandCommand, str]:
     """The hand command with every finger whose strain is out of range stopped
     where it is (velocity 0) unless the command opens it; and a note naming them."""
     bad = strain_out_of_range(strain, limits)
@@ -116,6 +130,10 @@ def guard_hand(cmd: HandCommand, hand: HandState, strain: StrainReading,
     )
     if not stopped:
         return cmd, note
-    guarded = HandCommand(mode=tuple(modes), value=values,  # type: ignore[arg-type]
-                          max_velocity=cmd.max_velocity, max_torque=cmd.max_torque)
+    guarded = HandCommand(
+        mode=tuple(modes),  # type: ignore[arg-type]
+        value=values,
+        max_velocity=cmd.max_velocity,
+        max_torque=cmd.max_torque,
+    )
     return guarded, note

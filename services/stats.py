@@ -25,14 +25,20 @@ class Percentiles:
         return summarize(self._values, scale, digits, self.count)
 
 
-def summarize(values: list[float] | np.ndarray, scale: float = 1.0, digits: int = 1,
-              count: int | None = None) -> dict[str, Any]:
+def summarize(
+    values: list[float] | np.ndarray, scale: float = 1.0, digits: int = 1, count: int | None = None
+) -> dict[str, Any]:
     """{"n", "p50", "p90", "p99", "max", "mean"} of `values` times `scale`."""
     a = np.asarray(values, dtype=float) * scale
     n = int(count if count is not None else a.size)
     if a.size == 0:
         return {"n": n, "p50": None, "p90": None, "p99": None, "max": None, "mean": None}
     p50, p90, p99 = np.percentile(a, [50, 90, 99])
-    return {"n": n, "p50": round(float(p50), digits), "p90": round(float(p90), digits),
-            "p99": round(float(p99), digits), "max": round(float(a.max()), digits),
-            "mean": round(float(a.mean()), digits)}
+    return {
+        "n": n,
+        "p50": round(float(p50), digits),
+        "p90": round(float(p90), digits),
+        "p99": round(float(p99), digits),
+        "max": round(float(a.max()), digits),
+        "mean": round(float(a.mean()), digits),
+    }

@@ -33,13 +33,23 @@ import msgpack
 import zenoh
 
 from hal.errors import MessageError
-from hal.messages import decode_state
+from hal.messages import decode_reply, decode_state
 from services.configs import to_json
 from services.controller_node import ControllerNodeConfig
 from services.driver_core import CLOCKS
 from services.driver_node import EXIT_DRIVER, DriverNodeConfig
 from services.keys import Keys
-from services.replies import get_bool, get_str, only_keys, serve
+from services.replies import (
+    RequestError,
+    finish,
+    get_bool,
+    get_str,
+    looks_json,
+    only_keys,
+    parse_request,
+    payload_of,
+    serve,
+)
 from services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, local_endpoints, open_session
 
 log = logging.getLogger("grasp.supervisor")
@@ -58,7 +68,9 @@ class StartError(RuntimeError):
 
 @dataclass(frozen=True)
 class SupervisorConfig:
-    """Attributes:
+    """Config of the supervisor (and, through it, of its children).
+
+    Attributes:
         robot: robot id.
         driver: HAL driver name; driver_config: its keyword config.
         clock: ``realtime`` or ``lockstep``.
@@ -74,6 +86,7 @@ class SupervisorConfig:
         stop_timeout_s: time a child gets to exit after SIGTERM before SIGKILL [s].
         hung_s: a child whose token is gone this long while its process lives is killed [s].
         log_level: of the children.
+        nice: priority change of the children (e.g. -10 on a loaded machine; needs root).
     """
 
     robot: str = "wam0"
@@ -95,6 +108,7 @@ class SupervisorConfig:
     stop_timeout_s: float = 5.0
     hung_s: float = 3.0
     log_level: str = "INFO"
+    nice: int = 0
 
     def __post_init__(self) -> None:
         Keys(self.robot)
@@ -104,28 +118,54 @@ class SupervisorConfig:
             raise ValueError(f"child_mode: {self.child_mode!r} is not 'peer' or 'client'")
         if not self.listen:
             raise ValueError("listen: the supervisor needs an endpoint to listen on")
-        ZenohConfig(mode="router", listen=self.listen, connect=self.connect,
-                    config_file=self.zenoh_config_file)
+        ZenohConfig(
+            mode="router",
+            listen=self.listen,
+            connect=self.connect,
+            config_file=self.zenoh_config_file,
+        )
 
     def zenoh(self) -> ZenohConfig:
-        return ZenohConfig(mode="router", listen=self.listen, connect=self.connect,
-                           config_file=self.zenoh_config_file)
+        return ZenohConfig(
+            mode="router",
+            listen=self.listen,
+            connect=self.connect,
+            config_file=self.zenoh_config_file,
+        )
 
     def child_zenoh(self) -> ZenohConfig:
         listen = self.child_listen if self.child_mode == "peer" else ()
-        return ZenohConfig(mode=self.child_mode, listen=listen,
-                           connect=local_endpoints(self.listen), config_file=self.zenoh_config_file)
+        return ZenohConfig(
+            mode=self.child_mode,
+            listen=listen,
+            connect=local_endpoints(self.listen),
+            config_file=self.zenoh_config_file,
+        )
 
     def driver_node(self) -> DriverNodeConfig:
-        return DriverNodeConfig(robot=self.robot, driver=self.driver, driver_config=self.driver_config,
-                                clock=self.clock, watchdog_ms=self.watchdog_ms,
-                                lockstep_wait_s=self.lockstep_wait_s, force_limit_n=self.force_limit_n,
-                                supervised=True, zenoh=self.child_zenoh())
+        return DriverNodeConfig(
+            robot=self.robot,
+            driver=self.driver,
+            driver_config=self.driver_config,
+            clock=self.clock,
+            watchdog_ms=self.watchdog_ms,
+            lockstep_wait_s=self.lockstep_wait_s,
+            force_limit_n=self.force_limit_n,
+            supervised=True,
+            nice=self.nice,
+            zenoh=self.child_zenoh(),
+        )
 
     def controller_node(self) -> ControllerNodeConfig:
         dt = float(self.driver_config.get("control_period", 0.002))
-        return ControllerNodeConfig(robot=self.robot, primitives=self.primitives, dt=dt,
-                                    supervised=True, zenoh=self.child_zenoh())
+        return ControllerNodeConfig(
+            robot=self.robot,
+            primitives=self.primitives,
+            dt=dt,
+            supervised=True,
+            nice=self.nice,
+            zenoh=self.child_zenoh(),
+        )
 
 
 @dataclass
@@ -146,24 +186,34 @@ class Child:
         return self.proc is not None and self.proc.poll() is None
 
     def info(self) -> dict[str, Any]:
-        return {"pid": self.proc.pid if self.proc else None, "running": self.running,
-                "alive": self.alive, "exit_code": self.exit_code, "restarts": self.restarts,
-                "uptime_s": round(time.monotonic() - self.started, 3) if self.running else None,
-                "gave_up": self.gave_up}
+        return {
+            "pid": self.proc.pid if self.proc else None,
+            "running": self.running,
+            "alive": self.alive,
+            "exit_code": self.exit_code,
+            "restarts": self.restarts,
+            "uptime_s": round(time.monotonic() - self.started, 3) if self.running else None,
+            "gave_up": self.gave_up,
+        }
 
 
 class Supervisor:
     """Start with `start()`, stop with `stop()`; `wait()` until a stop is asked."""
 
-    def __init__(self, config: SupervisorConfig) -> None:
+    def __init__(self, config: SupervisorConfig, abort: threading.Event | None = None) -> None:
         self.config = config
         self.keys = Keys(config.robot)
         self.stopping = threading.Event()
+        self.abort = abort or threading.Event()  # set (SIGTERM) while starting: give up the start
         self.events: queue.SimpleQueue[tuple[str, str]] = queue.SimpleQueue()
         self.children = {
-            "driver": Child("driver", self._argv("services.driver_node", to_json(config.driver_node()))),
-            "controller": Child("controller",
-                                self._argv("services.controller_node", to_json(config.controller_node()))),
+            "driver": Child(
+                "driver", self._argv("services.driver_node", to_json(config.driver_node()))
+            ),
+            "controller": Child(
+                "controller",
+                self._argv("services.controller_node", to_json(config.controller_node())),
+            ),
         }
         self.session: zenoh.Session | None = None
         self._state: tuple[bytes, float] | None = None
@@ -184,20 +234,25 @@ class Supervisor:
         self._state_sub = s.declare_subscriber(k.state, zenoh.handlers.RingChannel(1))
         self._decl += [
             s.liveliness().declare_subscriber(k.alive_any, self._on_alive, history=True),
-            s.declare_queryable(k.health, lambda q: serve(q, "health", self._health), complete=True),
+            s.declare_queryable(
+                k.health, lambda q: serve(q, "health", self._health), complete=True
+            ),
             # not complete: the driver's own `estop` is preferred, this one is the fallback
-            s.declare_queryable(k.estop, lambda q: serve(q, "estop", self._estop), complete=False),
+            s.declare_queryable(k.estop, self._on_estop, complete=False),
             s.liveliness().declare_token(k.alive("supervisor")),
         ]
         for name in CHILDREN:
             self._spawn(self.children[name])
             self._wait_up(self.children[name])
+        self._wait_loop_closed()
         self._monitor = threading.Thread(target=self._watch, name="supervisor-watch", daemon=True)
         self._monitor.start()
 
     def _spawn(self, child: Child) -> None:
         env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(PROJECT_ROOT), env.get("PYTHONPATH")) if p)
+        env["PYTHONPATH"] = os.pathsep.join(
+            p for p in (str(PROJECT_ROOT), env.get("PYTHONPATH")) if p
+        )
         child.proc = subprocess.Popen(child.argv, env=env, start_new_session=True)
         child.started = time.monotonic()
         child.exit_code = None
@@ -211,17 +266,49 @@ class Supervisor:
             code = child.proc.poll()
             if code is not None:
                 child.exit_code = code
-                raise StartError(f"{child.name} exited with code {code} while starting",
-                                 EXIT_DRIVER if code == EXIT_DRIVER else 1)
+                raise StartError(
+                    f"{child.name} exited with code {code} while starting",
+                    EXIT_DRIVER if code == EXIT_DRIVER else 1,
+                )
+            if self.abort.is_set():
+                raise StartError("stopped while starting", 0)
             if time.monotonic() > deadline or self.stopping.is_set():
-                raise StartError(f"{child.name} did not come up within {self.config.start_timeout_s:g} s")
+                raise StartError(
+                    f"{child.name} did not come up within {self.config.start_timeout_s:g} s"
+                )
             time.sleep(0.02)
+
+    def _wait_loop_closed(self) -> None:
+        """Ready only once the driver receives the controller's commands: the peers
+        have met, so nothing published from now on is lost for want of a link."""
+        assert self.session is not None
+        deadline = time.monotonic() + self.config.start_timeout_s
+        while time.monotonic() < deadline and not self.stopping.is_set():
+            if self.abort.is_set():
+                raise StartError("stopped while starting", 0)
+            for r in self.session.get(
+                self.keys.driver_status, payload=msgpack.packb({}), timeout=1.0
+            ):
+                if (
+                    r.ok is not None
+                    and decode_reply(r.ok.payload.to_bytes()).get("received", 0) > 0
+                ):
+                    return
+            for child in self.children.values():
+                if child.proc is not None and child.proc.poll() is not None:
+                    raise StartError(
+                        f"{child.name} exited with code {child.proc.returncode} while starting"
+                    )
+            time.sleep(0.05)
+        raise StartError(f"the driver received no command within {self.config.start_timeout_s:g} s")
 
     def stop(self) -> None:
         """Stop the controller, then the driver (SIGTERM, wait, SIGKILL); close the session."""
         self.stopping.set()
         if self._monitor is not None:
             self._monitor.join(timeout=2.0)
+        if self.session is not None and self.children["driver"].running:
+            self._hold_driver("supervisor stopping")  # before the controller goes
         for name in ("controller", "driver"):
             self._terminate(self.children[name])
         if self.session is not None and not self.session.is_closed():
@@ -237,7 +324,11 @@ class Supervisor:
             try:
                 p.wait(self.config.stop_timeout_s)
             except subprocess.TimeoutExpired:
-                log.error("%s did not stop within %.0f s: killing it", child.name, self.config.stop_timeout_s)
+                log.error(
+                    "%s did not stop within %.0f s: killing it",
+                    child.name,
+                    self.config.stop_timeout_s,
+                )
                 p.kill()
                 p.wait(5.0)
         child.exit_code = p.returncode
@@ -264,7 +355,12 @@ class Supervisor:
                     kind, name = self.events.get_nowait()
                 except queue.Empty:
                     break
-                if kind == "lost" and name == "controller" and not self.stopping.is_set():
+                if kind != "lost" or self.stopping.is_set():
+                    continue
+                child = self.children[name]
+                if self._token_present(name):  # another token of that name (a restart) lives
+                    child.alive, child.token_lost_at = True, None
+                elif name == "controller":
                     self._hold_driver("controller lost")
             for child in self.children.values():
                 self._check(child)
@@ -275,8 +371,15 @@ class Supervisor:
             return
         code = p.poll()
         if code is None:
-            if child.token_lost_at is not None and time.monotonic() - child.token_lost_at > self.config.hung_s:
-                log.error("%s lost its token %.1f s ago but runs: killing it", child.name, self.config.hung_s)
+            if (
+                child.token_lost_at is not None
+                and time.monotonic() - child.token_lost_at > self.config.hung_s
+            ):
+                log.error(
+                    "%s lost its token %.1f s ago but runs: killing it",
+                    child.name,
+                    self.config.hung_s,
+                )
                 p.kill()
             return
         if child.exit_code is None:
@@ -288,21 +391,37 @@ class Supervisor:
 
     def _restart(self, child: Child) -> None:
         now = time.monotonic()
-        child.restart_times = [t for t in child.restart_times if now - t < self.config.restart_window_s]
+        child.restart_times = [
+            t for t in child.restart_times if now - t < self.config.restart_window_s
+        ]
         if len(child.restart_times) >= self.config.max_restarts:
             child.gave_up = True
-            log.error("%s: %d restarts within %.0f s: giving up", child.name,
-                      len(child.restart_times), self.config.restart_window_s)
+            log.error(
+                "%s: %d restarts within %.0f s: giving up",
+                child.name,
+                len(child.restart_times),
+                self.config.restart_window_s,
+            )
             return
         child.restart_times.append(now)
         child.restarts += 1
         child.alive = False
         self._spawn(child)
 
+    def _token_present(self, name: str) -> bool:
+        assert self.session is not None
+        try:
+            replies = self.session.liveliness().get(self.keys.alive(name), timeout=0.5)
+            return any(r.ok is not None for r in replies)
+        except Exception:
+            return False
+
     def _hold_driver(self, reason: str) -> None:
         assert self.session is not None
         try:
-            for r in self.session.get(self.keys.hold, payload=msgpack.packb({"reason": reason}), timeout=1.0):
+            for r in self.session.get(
+                self.keys.hold, payload=msgpack.packb({"reason": reason}), timeout=1.0
+            ):
                 if r.ok is None:
                     log.warning("hold request refused: %s", r.err.payload.to_bytes()[:200])
         except Exception as exc:
@@ -318,39 +437,68 @@ class Supervisor:
     def _health(self, req: dict[str, Any]) -> dict[str, Any]:
         only_keys(req, set(), "health")
         body: dict[str, Any] = {
-            "robot": self.config.robot, "driver": self.config.driver, "clock": self.config.clock,
-            "endpoints": list(self.config.listen), "uptime_s": round(time.monotonic() - self._started, 3),
-            "processes": {"supervisor": {"pid": os.getpid(), "running": True, "alive": True},
-                          **{n: c.info() for n, c in self.children.items()}},
-            "driver_mode": None, "driver_reason": None, "state_seq": None, "state_age_s": None,
+            "robot": self.config.robot,
+            "driver": self.config.driver,
+            "clock": self.config.clock,
+            "endpoints": list(self.config.listen),
+            "uptime_s": round(time.monotonic() - self._started, 3),
+            "processes": {
+                "supervisor": {"pid": os.getpid(), "running": True, "alive": True},
+                **{n: c.info() for n, c in self.children.items()},
+            },
+            "driver_mode": None,
+            "driver_reason": None,
+            "state_seq": None,
+            "state_age_s": None,
         }
         if self._state is not None:
             payload, at = self._state
             try:
                 st = decode_state(payload)
-                body.update(driver_mode=st.mode.value, driver_reason=st.reason, state_seq=st.seq,
-                            state_age_s=round(time.monotonic() - at, 3))
+                body.update(
+                    driver_mode=st.mode.value,
+                    driver_reason=st.reason,
+                    state_seq=st.seq,
+                    state_age_s=round(time.monotonic() - at, 3),
+                )
             except MessageError as exc:
                 body["driver_reason"] = f"undecodable state: {exc}"
         return body
 
-    def _estop(self, req: dict[str, Any]) -> dict[str, Any]:
-        only_keys(req, {"release", "reason"}, "estop")
-        if get_bool(req, "release", "estop"):
-            return {"by": "supervisor", "note": "an e-stop is released by the driver only"}
-        reason = get_str(req, "reason", "estop") or "requested"
-        self._estop_pub.put(f"via supervisor: {reason}")
-        return {"by": "supervisor", "estop": "sent to the driver (topic)"}
+    def _on_estop(self, query: zenoh.Query) -> None:
+        as_json = looks_json(payload_of(query))
+        try:
+            req, as_json = parse_request(query, "estop")
+            only_keys(req, {"release", "reason"}, "estop")
+            release = get_bool(req, "release", "estop")
+            reason = get_str(req, "reason", "estop") or "requested"
+        except RequestError as exc:  # a malformed e-stop request still stops (fail safe)
+            self._estop_pub.put(f"via supervisor: malformed request ({exc.message})")
+            finish(
+                query,
+                RequestError(
+                    "bad_request",
+                    f"{exc.message}; e-stop sent anyway (a malformed e-stop request fails safe)",
+                    by="supervisor",
+                ),
+                as_json,
+            )
+            return
+        if release:
+            body = {"by": "supervisor", "note": "an e-stop is released by the driver only"}
+        else:
+            self._estop_pub.put(f"via supervisor: {reason}")
+            body = {"by": "supervisor", "estop": "sent to the driver (topic)"}
+        finish(query, body, as_json)
 
 
 # ----------------------------------------------------------------------- main
 
 
-def main(config: SupervisorConfig, stop: threading.Event | None = None,
-         ready: Any = None) -> int:
+def main(config: SupervisorConfig, stop: threading.Event | None = None, ready: Any = None) -> int:
     """Run until `stop` is set (SIGINT/SIGTERM in `entry`); 0 on a clean stop."""
     stop = stop or threading.Event()
-    sup = Supervisor(config)
+    sup = Supervisor(config, abort=stop)
     try:
         try:
             sup.start()
@@ -361,8 +509,13 @@ def main(config: SupervisorConfig, stop: threading.Event | None = None,
         except ConnectionError as exc:
             print(f"grasp-hal launch: {exc}", file=sys.stderr, flush=True)
             return 2
-        info = {"event": "ready", "robot": config.robot, "endpoints": list(config.listen),
-                "pids": {n: c.proc.pid for n, c in sup.children.items() if c.proc}, "supervisor": os.getpid()}
+        info = {
+            "event": "ready",
+            "robot": config.robot,
+            "endpoints": list(config.listen),
+            "pids": {n: c.proc.pid for n, c in sup.children.items() if c.proc},
+            "supervisor": os.getpid(),
+        }
         if ready is not None:
             ready(info)
         else:

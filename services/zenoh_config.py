@@ -72,7 +72,9 @@ class ZenohConfig:
             ("mode", json.dumps(self.mode)),
             ("scouting/multicast/enabled", json.dumps(bool(self.multicast))),
         ]
-        if self.listen:
+        if (
+            self.listen or self.mode == "client"
+        ):  # a client listens on nothing, whatever the file says
             settings.append(("listen/endpoints", json.dumps(list(self.listen))))
         if self.connect:
             settings.append(("connect/endpoints", json.dumps(list(self.connect))))
@@ -95,7 +97,9 @@ def open_session(config: ZenohConfig) -> zenoh.Session:
         return zenoh.open(config.build())
     except zenoh.ZError as exc:
         where = ", ".join(config.connect) or "(no endpoint)"
-        raise ConnectionError(f"zenoh: cannot open a {config.mode} session to {where}: {exc}") from None
+        raise ConnectionError(
+            f"zenoh: cannot open a {config.mode} session to {where}: {exc}"
+        ) from None
 
 
 def local_endpoints(listen: Sequence[str]) -> tuple[str, ...]:

@@ -141,6 +141,7 @@ class SimDriver(Driver):
         self.faults: dict[str, Any] = {}
         self.rng = np.random.default_rng(self.seed)
         self.trial: dict[str, Any] | None = None
+        self.video: Any = None
 
     # ------------------------------------------------------------ lifecycle
 
@@ -245,6 +246,8 @@ class SimDriver(Driver):
             mujoco.mj_step(m, d)
         self.arm_tau_applied = np.array(d.ctrl[self._arm_act])
         self._sense()
+        if self.video is not None:
+            self.video.maybe_frame(d)
 
     def _sense(self) -> None:
         d, s, rng = self.data, self.sensed, self.rng
@@ -284,6 +287,21 @@ class SimDriver(Driver):
             ft[:] = self.sensed.ft
         if "ft_nan" in f:
             ft[:] = np.nan
+
+    def start_video(self, path: str, fps: int = 30) -> None:
+        """Render the scene offscreen into `path` (MP4) from now on."""
+        from sim_driver.video import VideoRecorder
+
+        self.stop_video()
+        self.video = VideoRecorder(self.model, path, fps=fps)
+
+    def stop_video(self) -> int:
+        """Finish the video; returns the number of frames written."""
+        if self.video is None:
+            return 0
+        n = self.video.close()
+        self.video = None
+        return n
 
     def inject_fault(self, name: str, value: Any = True) -> None:
         """Fault injection for reliability tests: strain_saturated (finger index),

@@ -95,13 +95,16 @@ class StrainWatch:
 
 
 def finger_cmd(inner: tuple[float, float, float] | np.ndarray, spread: float,
-               speed: float = 1.0, torque: float = 1.8,
+               speed: float = 1.0, torque: float | np.ndarray = 1.8,
                modes: tuple[HandMode, ...] | None = None) -> HandCommand:
+    """Position command for the three fingers and the spread; `torque` is one limit for
+    all fingers or one per finger."""
+    tq = np.broadcast_to(np.asarray(torque, dtype=float), (3,))
     return HandCommand(
         mode=modes or (HandMode.POSITION,) * 4,  # type: ignore[arg-type]
         value=np.array([*inner, spread], dtype=float),
         max_velocity=np.array([speed, speed, speed, 2.0]),
-        max_torque=np.array([torque, torque, torque, 1.0]),
+        max_torque=np.array([*tq, 1.0]),
     )
 
 
@@ -155,3 +158,19 @@ def summary(values: np.ndarray) -> list[float]:
 
 def new_metrics() -> dict[str, Any]:
     return {"max_strain_delta": [0.0, 0.0, 0.0], "max_wrist_force_n": 0.0}
+
+
+def station_keep(robot, pos0: np.ndarray, rot0: np.ndarray, axis: np.ndarray,  # noqa: ANN001
+                 k_pos: float = 2.0, k_rot: float = 2.0, max_speed: float = 0.04) -> np.ndarray:
+    """Velocity screw that holds the palm where it was (`pos0`, `rot0`) in every direction
+    but the compliant `axis` [unit vector]: the paper's compliant screws are zero there,
+    and a pure velocity command lets the arm creep (model error, payload, friction at the
+    fingertips). A proportional correction keeps them zero in position, not only in rate."""
+    pose = robot.palm_pose()
+    e = pose_error(pose.pos, pose.rot, pos0, rot0)
+    et = e[:3] - np.dot(e[:3], axis) * axis
+    v = k_pos * et
+    nv = np.linalg.norm(v)
+    if nv > max_speed:
+        v *= max_speed / nv
+    return np.concatenate([v, np.clip(k_rot * e[3:], -0.2, 0.2)])

@@ -17,7 +17,7 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
-from control.primitives.common import ForceFilter, Prim, SensorFault, StrainWatch, finger_cmd
+from control.primitives.common import ForceFilter, Prim, SensorFault, StrainWatch, finger_cmd, station_keep
 from hal.hand import FingerStatus
 
 
@@ -32,12 +32,17 @@ class GraspParams:
     waypoints: float = param(10, 1, 50, "number of waypoints from the pre-shape to final_inner")
     finger_speed: float = param(0.4, 0.05, 2.5, "finger speed between waypoints [rad/s]")
     finger_torque: float = param(1.3, 0.1, 1.8, "finger torque limit while closing [N m]")
+    push_on_contact: bool = param(True, doc="a finger that touched the object keeps following the waypoints with push_torque until all three touch and are blocked (it pushes the object toward the others, centring it, instead of propping the hand up while the others' tips rise off the surface as they curl); False = stop it at contact (the paper's pinch)")
+    push_torque: float = param(0.8, 0.1, 1.8, "finger torque limit once the finger is on the object [N m]")
+    stall_s: float = param(0.25, 0.05, 2.0, "a finger short of its goal that has not moved progress_rad for this long is blocked [s]")
+    progress_rad: float = param(0.01, 0.001, 0.2, "progress that resets the blocked-finger watchdog [rad]")
     contact_strain: float = param(180.0, 20.0, 1500.0, "object contact: strain change from the landed reference [counts]")
     envelop_push: float = param(5.0, 0.0, 20.0, "F_t while enveloping [N]")
     envelop_torque: float = param(1.8, 0.1, 1.8, "finger torque while enveloping [N m]")
     strain_limit: float = param(1500.0, 50.0, 2000.0, "abort above this strain change [counts]")
     force_limit: float = param(40.0, 1.0, 80.0, "abort above this tared wrist force [N]")
     timeout_s: float = param(25.0, 0.5, 120.0, "give up after this long [s]")
+    k_hold: float = param(2.0, 0.0, 20.0, "hold the palm's position across its normal and its orientation at this gain [1/s] (0 = pure velocity: the arm may creep)")
     feedforward: bool = param(True, doc="add the fingertips' own approach rate to the hand velocity, so the tips stay on the surface as the fingers curl (an addition to the paper)")
 
 
@@ -71,6 +76,9 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
     f_t = p.f_attract
     t_phase = t0
     depth_prev = _tip_depth(robot)
+    pos0, rot0 = robot.palm_pose().pos.copy(), robot.palm_pose().rot.copy()
+    prog_q = state.robot.hand.inner.copy()  # progress watchdog: inner angle and time of last progress
+    prog_t = np.full(3, state.robot.t)
     while True:
         try:
             fw = ff.update(state, robot.ft_rotation())
@@ -87,16 +95,22 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
             return Outcome(False, "grasp", f"wrist force above limit ({p.force_limit:g} N)", _m(sw, max_force, state))
         if state.robot.t - t0 > p.timeout_s:
             return Outcome(False, "grasp", f"timeout after {p.timeout_s:g} s", _m(sw, max_force, state))
+        moved = np.abs(h.inner - prog_q) > p.progress_rad
+        prog_q = np.where(moved, h.inner, prog_q)
+        prog_t = np.where(moved, state.robot.t, prog_t)
+        # a finger is blocked when the hand says STALLED or when it has made no progress
+        # for stall_s while short of its goal (the hand only flags stalls far from the goal)
+        stuck = [h.status[i] == FingerStatus.STALLED or
+                 (state.robot.t - prog_t[i] > p.stall_s and abs(h.inner[i] - goal[i]) > 0.02) for i in range(3)]
         if phase == "close":
             for i in range(3):
-                if stopped[i]:
-                    continue
-                if sw.contact[i] or h.status[i] == FingerStatus.STALLED or h.breakaway[i]:
-                    stopped[i] = True  # pinch: this finger is on the object
-                    goal[i] = h.inner[i] + (0.15 if p.mode == "pinch" else 0.0)
-                    cmd = finger_cmd(goal, spread, p.finger_speed, p.finger_torque)
-            moving = [i for i in range(3) if not stopped[i]]
-            if not moving:
+                if not stopped[i] and (sw.contact[i] or stuck[i] or h.breakaway[i]):
+                    stopped[i] = True  # this finger is on the object
+                    if not p.push_on_contact:
+                        goal[i] = h.inner[i] + (0.15 if p.mode == "pinch" else 0.0)
+                    cmd = finger_cmd(goal, spread, p.finger_speed, _torques(p, stopped))
+            blocked = all(stuck)
+            if stopped.all() and (not p.push_on_contact or blocked):
                 if p.mode == "pinch":
                     phase = "squeeze"
                 else:
@@ -105,15 +119,27 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
                     goal = np.full(3, p.final_inner + 0.3)
                     cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, p.envelop_torque)
                 t_phase = state.robot.t
-            elif all(h.status[i] in (FingerStatus.REACHED, FingerStatus.STALLED) for i in moving) and \
-                    all(abs(h.inner[i] - goal[i]) < 0.05 or h.status[i] == FingerStatus.STALLED for i in moving):
-                wp += 1  # Algorithm 2, line 8-9: every finger reached its waypoint
-                if wp >= n_wp:
-                    return Outcome(False, "grasp", "fingers closed without touching the object (missed it)",
-                                   _m(sw, max_force, state))
-                for i in moving:
-                    goal[i] = targets[wp][i]
-                cmd = finger_cmd(goal, spread, p.finger_speed, p.finger_torque)
+            else:
+                moving = [i for i in range(3) if p.push_on_contact or not stopped[i]]
+                if all(h.status[i] == FingerStatus.REACHED or stuck[i] for i in moving) and \
+                        all(abs(h.inner[i] - goal[i]) < 0.05 or stuck[i] for i in moving):
+                    wp += 1  # Algorithm 2, line 8-9: every finger reached its waypoint
+                    if wp >= n_wp:
+                        if stopped.all():  # all on the object, not all blocked: good enough
+                            phase = "squeeze" if p.mode == "pinch" else phase
+                            if p.mode != "pinch":
+                                phase = "envelop"
+                                f_t = p.envelop_push
+                                goal = np.full(3, p.final_inner + 0.3)
+                                cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, p.envelop_torque)
+                            t_phase = state.robot.t
+                        else:
+                            return Outcome(False, "grasp", "fingers closed without touching the object (missed it)",
+                                           _m(sw, max_force, state))
+                    else:
+                        for i in moving:
+                            goal[i] = targets[wp][i]
+                        cmd = finger_cmd(goal, spread, p.finger_speed, _torques(p, stopped))
         elif phase in ("squeeze", "envelop"):
             settled = all(s in (FingerStatus.REACHED, FingerStatus.STALLED) for s in h.status[:3])
             if state.robot.t - t_phase > 0.4 and (settled or state.robot.t - t_phase > 3.0):
@@ -128,10 +154,16 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
         depth_prev = depth
         ctx.record(t=state.robot.t, stage="grasp", strain=d, inner=h.inner, outer=h.outer,
                    status=[int(s) for s in h.status[:3]], v_n=v_n, f_n=f_n, waypoint=wp)
-        state = yield Action(xdot=np.concatenate([v_n * zp, np.zeros(3)]), hand=cmd)
+        hold = station_keep(robot, pos0, rot0, zp, p.k_hold, p.k_hold) if p.k_hold > 0 else np.zeros(6)
+        state = yield Action(xdot=np.concatenate([v_n * zp, np.zeros(3)]) + hold, hand=cmd)
         cmd = None
     ctx.memory["grasp_inner"] = state.robot.hand.inner.copy()
+    ctx.memory["grasp_palm_pos"] = robot.palm_pose().pos.copy()  # the object still on the surface
     return Outcome(True, "grasp", "", _m(sw, max_force, state))
+
+
+def _torques(p: GraspParams, stopped: np.ndarray) -> np.ndarray:
+    return np.where(stopped, p.push_torque, p.finger_torque)
 
 
 def _tip_depth(robot) -> float:  # noqa: ANN001

@@ -3,7 +3,17 @@
 Servo the hand down until the wrist force shows contact with the surface
 (threshold), then open the fingers along waypoints while the hand follows the
 force compliantly with F_d = F(t) - F_r, F_r recorded at first contact; then
-back away.
+back away along the surface normal.
+
+Contact detection: the wrist force is low-passed, its reference is taken with
+the hand at rest (after the transport's motion has died out), the descent
+speed ramps up and down smoothly (so the payload's inertia does not look like
+a contact), and contact is the *unloading* of the wrist along the surface
+normal (the table taking the object's weight or pushing the fingers up), not
+any change of the force vector. When the grasp height is known (the palm's
+height above the surface when the object still lay on it, remembered by the
+grasp), the hand comes down fast to a little above it and slowly from there,
+so the object touches down gently.
 """
 
 from __future__ import annotations
@@ -14,22 +24,40 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
-from control.primitives.common import ForceFilter, Prim, SensorFault, finger_cmd, move_to_pose
+from control.primitives.common import ForceFilter, Prim, SensorFault, finger_cmd, move_to_pose, station_keep
+from control.primitives.grasping import _tip_depth
 from control.primitives.landing import _surface_normal
 from hal.hand import FingerStatus
 
 
 @dataclass(frozen=True)
 class ReleaseParams:
-    descend_speed: float = param(0.03, 0.002, 0.1, "approach speed toward the surface [m/s]")
-    contact_force: float = param(1.5, 0.2, 20.0, "wrist force change that means contact [N]")
+    descend_speed: float = param(0.03, 0.002, 0.1, "approach speed toward the surface, far from it [m/s]")
+    touch_speed: float = param(0.01, 0.001, 0.05, "approach speed near the expected contact [m/s]")
+    slow_margin: float = param(0.07, 0.0, 0.3, "go slow from this far above the expected contact [m]")
+    accel: float = param(0.05, 0.005, 1.0, "ramp of the descent speed [m/s^2]")
+    settle_s: float = param(0.4, 0.0, 3.0, "hold still before taking the reference force [s]")
+    filter_hz: float = param(8.0, 0.5, 50.0, "low-pass of the wrist force while looking for contact [Hz]")
+    contact_force: float = param(0.3, 0.2, 20.0, "wrist unloading along the normal that means contact [N]")
     max_descent: float = param(0.3, 0.01, 0.6, "give up after this descent [m]")
-    k_fp: float = param(0.010, 0.0, 0.1, "K_fp while opening [m/s/N]")
+    place_speed: float = param(0.005, 0.0, 0.05, "after first contact, keep lowering at this speed [m/s]")
+    place_depth: float = param(0.003, -0.03, 0.03, "lower the palm to this far below its grasp height at most [m]")
+    support_fraction: float = param(0.7, 0.0, 2.0, "placed once the wrist unloads by this fraction of the payload (+ contact_force)")
+    max_press: float = param(6.0, 0.5, 30.0, "placed at the latest when the surface pushes this hard [N]")
+    place_timeout_s: float = param(8.0, 0.1, 20.0, "placed at the latest this long after first contact [s]")
+    ref_after_placing: bool = param(True, doc="F_r for the compliant opening: the force once placed (True) or at first contact (False, the paper)")
+    press_s: float = param(0.3, 0.0, 3.0, "after contact, let the object settle before opening [s]")
+    k_fp: float = param(0.01, 0.0, 0.1, "K_fp while opening [m/s/N]")
     deadband: float = param(0.3, 0.0, 5.0, "deadband on F_d [N]")
-    open_inner: float = param(0.6, 0.0, 2.0, "inner angle to open to [rad]")
-    waypoints: float = param(5, 1, 50, "opening waypoints")
-    finger_speed: float = param(0.6, 0.05, 2.5, "opening speed [rad/s]")
+    max_speed: float = param(0.03, 0.001, 0.1, "cap on the compliant hand speed while opening [m/s]")
+    open_inner: float = param(0.7, 0.0, 2.0, "inner angle to open to [rad]")
+    waypoints: float = param(6, 1, 50, "opening waypoints")
+    finger_speed: float = param(0.4, 0.05, 2.5, "opening speed [rad/s]")
+    finger_torque: float = param(1.0, 0.1, 1.8, "finger torque limit while opening [N m]")
+    k_hold: float = param(4.0, 0.0, 20.0, "hold the palm's position across the normal and its orientation at this gain [1/s] (0 = pure velocity, the arm may creep)")
+    feedforward: bool = param(True, doc="raise the hand at the rate the opening fingertips reach down toward the surface, so they do not dig in and shove the hand and the object (the counterpart of the grasp's feedforward; an addition to the paper)")
     retreat: float = param(0.10, 0.0, 0.4, "back away this far after opening [m]")
+    retreat_speed: float = param(0.04, 0.005, 0.3, "retreat speed [m/s]")
 
 
 def release(ctx: Context, raw: dict) -> Prim:
@@ -41,53 +69,105 @@ def release(ctx: Context, raw: dict) -> Prim:
 def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
     robot = ctx.robot
     n = _surface_normal(ctx)
-    ff = ForceFilter(ctx.dt)
-    for _ in range(15):
+    ff = ForceFilter(ctx.dt, cutoff_hz=p.filter_hz)
+    t_hold = state.robot.t
+    acc = []
+    while state.robot.t - t_hold < p.settle_s or len(acc) < 25:  # at rest, then average the reference
         f = ff.update(state, robot.ft_rotation())
+        if state.robot.t - t_hold >= p.settle_s * 0.5:
+            acc.append(f.copy())
         state = yield Action(xdot=np.zeros(6))
-    f_ref = f.copy()
+    f_ref = np.mean(acc, axis=0)
     start = robot.palm_pose().pos.copy()
+    rot0 = robot.palm_pose().rot.copy()
+    # how far down the surface is expected: the palm's height over it at grasp time
+    slow_after = None
+    grasp_pos = ctx.memory.get("grasp_palm_pos")
+    if grasp_pos is not None and ctx.perception is not None:
+        sp = np.asarray(ctx.perception["surface_point"], float)
+        h_grasp = float(np.dot(grasp_pos - sp, n))
+        h_now = float(np.dot(start - sp, n))
+        slow_after = max(0.0, h_now - h_grasp - p.slow_margin)
+    f_free = ctx.memory.get("f_free")
+    payload = max(0.0, float(np.dot(f_ref - f_free, n))) if f_free is not None else 0.0
     impact = 0.0
-    while True:  # servo down until the wrist feels the surface
+    speed = 0.0
+    touched = False
+    f_r = None
+    while True:  # servo down until the wrist feels the surface, then set the object down
         try:
             fw = ff.update(state, robot.ft_rotation())
         except SensorFault as exc:
             return Outcome(False, "release", f"sensor fault: {exc}", {})
-        df = float(np.linalg.norm(fw - f_ref))
-        if df > p.contact_force:
+        unload = float(np.dot(f_ref - fw, n))  # the surface pushing the hand/object up
+        descent = float(np.dot(start - robot.palm_pose().pos, n))
+        if not touched and unload > p.contact_force:
+            touched = True  # first contact (paper: F_r here)
             J = robot.jacobian()
             impact = float(abs(np.dot((J @ state.robot.arm.dq)[:3], n)))
-            break
-        if float(np.dot(start - robot.palm_pose().pos, n)) > p.max_descent:
+            t_touch = state.robot.t
+            f_r = fw.copy()
+        if touched:
+            # keep lowering slowly until the surface carries the object (its weight off the
+            # wrist) or the palm is back at its grasp height: the object then lies as it lay
+            at_grasp = slow_after is not None and descent >= slow_after + p.slow_margin + p.place_depth
+            if unload > p.support_fraction * payload + p.contact_force or at_grasp \
+                    or unload > p.max_press or state.robot.t - t_touch > p.place_timeout_s:
+                break
+        if descent > p.max_descent:
             return Outcome(False, "release", f"no contact with the surface within {p.max_descent:g} m", {})
-        ctx.record(t=state.robot.t, stage="release", f_n=df)
-        state = yield Action(xdot=np.concatenate([-n * p.descend_speed, np.zeros(3)]))
-    f_r = fw.copy()  # F_r at first contact
+        if touched:
+            target = p.place_speed
+        elif slow_after is None:
+            target = p.touch_speed if descent > 0.02 else p.descend_speed
+        elif descent < slow_after:
+            # brake in time to be at touch speed when the slow zone begins
+            target = min(p.descend_speed, float(np.sqrt(p.touch_speed ** 2 + 2 * p.accel * (slow_after - descent))))
+        else:
+            target = p.touch_speed
+        speed = min(target, speed + p.accel * ctx.dt) if speed < target else max(target, speed - p.accel * ctx.dt)
+        ctx.record(t=state.robot.t, stage="release", f_n=unload, v=speed)
+        hold = station_keep(robot, start, rot0, n, p.k_hold, p.k_hold) if p.k_hold > 0 else np.zeros(6)
+        state = yield Action(xdot=np.concatenate([-n * speed, np.zeros(3)]) + hold)
+    if f_r is None:
+        f_r = fw.copy()
+    t1 = state.robot.t
+    while state.robot.t - t1 < p.press_s:  # stop and let the object settle on the surface
+        fw = ff.update(state, robot.ft_rotation())
+        hold = station_keep(robot, start, rot0, n, p.k_hold, p.k_hold) if p.k_hold > 0 else np.zeros(6)
+        state = yield Action(xdot=hold)
+    f_r = fw.copy() if p.ref_after_placing else f_r
     hand = state.robot.hand
     spread = hand.spread
     start_inner = hand.inner.copy()
     n_wp = int(p.waypoints)
     wps = [start_inner + (p.open_inner - start_inner) * (k + 1) / n_wp for k in range(n_wp)]
     wp = 0
-    cmd = finger_cmd(wps[0], spread, p.finger_speed, 1.0)
+    cmd = finger_cmd(np.maximum(wps[0], 0.0), spread, p.finger_speed, p.finger_torque)
     t0 = state.robot.t
+    depth_prev = _tip_depth(robot)
     while True:
         fw = ff.update(state, robot.ft_rotation())
         zp = robot.palm_pose().rot[:, 2]
         f_d = float(np.dot(fw - f_r, zp))
         if abs(f_d) < p.deadband:
             f_d = 0.0
-        v_n = float(np.clip(-p.k_fp * f_d, -0.03, 0.03))
+        v_n = float(np.clip(-p.k_fp * f_d, -p.max_speed, p.max_speed))
+        depth = _tip_depth(robot)
+        if p.feedforward:  # the opening tips reach down: take the hand up by as much
+            v_n += float(np.clip((depth_prev - depth) / ctx.dt, -0.1, 0.0))
+        depth_prev = depth
         h = state.robot.hand
         if all(s in (FingerStatus.REACHED, FingerStatus.STALLED) for s in h.status[:3]):
-            wp += 1
+            wp += 1  # every finger at its waypoint: the next one (synchronised opening)
             if wp >= n_wp:
                 break
-            cmd = finger_cmd(wps[wp], spread, p.finger_speed, 1.0)
+            cmd = finger_cmd(np.maximum(wps[wp], 0.0), spread, p.finger_speed, p.finger_torque)
         if state.robot.t - t0 > 10.0:
             break
         ctx.record(t=state.robot.t, stage="release", f_n=f_d, v_n=v_n, inner=h.inner)
-        state = yield Action(xdot=np.concatenate([v_n * zp, np.zeros(3)]), hand=cmd)
+        hold = station_keep(robot, start, rot0, zp, p.k_hold, p.k_hold) if p.k_hold > 0 else np.zeros(6)
+        state = yield Action(xdot=np.concatenate([v_n * zp, np.zeros(3)]) + hold, hand=cmd)
         cmd = None
     placed = robot.palm_pose().pos.copy()
     dest = ctx.memory.get("destination")
@@ -96,5 +176,5 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
         metrics["placement_error_m"] = float(np.linalg.norm((placed - dest) - np.dot(placed - dest, n) * n))
     if p.retreat > 0:
         pose = robot.palm_pose()
-        yield from move_to_pose(ctx, pose.pos + n * p.retreat, pose.rot, speed=0.08, first=state)
+        yield from move_to_pose(ctx, pose.pos + n * p.retreat, pose.rot, speed=p.retreat_speed, first=state)
     return Outcome(True, "release", "", metrics)

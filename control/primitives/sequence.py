@@ -20,7 +20,7 @@ from control.primitives.transport import LiftParams, TransportParams, lifting, t
 class LaunchParams:
     hover: float = param(0.03, 0.005, 0.2, "fingertips above the perceived surface at launch [m]")
     speed: float = param(0.12, 0.01, 0.5, "approach speed [m/s]")
-    com_bias: float = param(0.5, 0.0, 1.0, "centre the hand this far from the object origin toward its centre of mass")
+    com_bias: float = param(1.0, 0.0, 1.0, "centre the hand this far from the object origin toward its centre of mass")
     position_margin: float = param(0.03, 0.0, 0.1, "perception error the pre-shape must cage [m]")
 
 
