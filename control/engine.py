@@ -103,6 +103,7 @@ class Goal:
     started_t: float | None = None
     outcome: Outcome | None = None
     cancel_reason: str | None = None
+    ran: bool = False  # has seen an ACTIVE tick
 
 
 class Engine:
@@ -240,12 +241,13 @@ class Engine:
         if goal.cancel_reason is not None:
             outcome = Outcome(False, "cancelled", goal.cancel_reason)
             goal.gen.close()
-        elif state.mode == Mode.IDLE:
+        elif state.mode == Mode.IDLE and not goal.ran:
             return None  # waiting for the driver to be armed; the node arms it
         elif state.mode != Mode.ACTIVE:
             outcome = Outcome(False, "aborted", f"driver entered {state.mode.value.upper()}: {state.reason}")
             goal.gen.close()
         else:
+            goal.ran = True
             try:
                 return goal.gen.send(state)
             except StopIteration as stop:

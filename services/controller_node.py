@@ -208,6 +208,10 @@ class ControllerNode:
         as_json = looks_json(payload_of(query))
         try:
             request, as_json = parse_request(query, f"primitive/{name}")
+            deadline = time.monotonic() + self.config.arm_timeout_s
+            while self.last_state is None and time.monotonic() < deadline:
+                time.sleep(0.01)  # just started: the peers are still meeting
+            self._await_newer_state()
             age_ms = (time.monotonic() - self.last_state_at) * 1e3
             if self.last_state is not None and age_ms > self.config.driver_lost_ms:
                 raise RequestError(
@@ -237,6 +241,19 @@ class ControllerNode:
         )
         self._waiters = [w for w in self._waiters if w.is_alive()] + [t]
         t.start()
+
+    def _await_newer_state(self, timeout: float = 0.1) -> None:
+        """If the driver looked held, wait for one more state: a re-arm that the
+        client saw answered may not have reached us yet through the state topic."""
+        s = self.last_state
+        if s is None or s.mode in (Mode.ACTIVE, Mode.IDLE):
+            return
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            latest = self.last_state
+            if latest is not None and latest.seq > s.seq:
+                return
+            time.sleep(0.001)
 
     def _wait_goal(self, query: zenoh.Query, goal_id: str, as_json: bool) -> None:
         state = self.last_state

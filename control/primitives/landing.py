@@ -120,6 +120,8 @@ def landing(ctx: Context, p: LandParams, state) -> Prim:  # noqa: ANN001
         state = yield Action(xdot=np.concatenate([v_n * zp, np.zeros(3)]))
     ctx.memory["strain_landed"] = np.array(state.robot.strain.raw, float)
     ctx.memory["landed_pose"] = robot.palm_pose()
+    # where the surface is along its normal: the fingertips are resting on it now
+    ctx.memory["surface_level"] = float(np.mean(robot.fingertips() @ normal))
     m = _metrics(sw, max_force, touch_order)
     m["landing_time_s"] = float(state.robot.t - t0)
     return Outcome(True, "land", "", m)

@@ -55,7 +55,11 @@ class ReleaseParams:
     finger_speed: float = param(0.4, 0.05, 2.5, "opening speed [rad/s]")
     finger_torque: float = param(1.0, 0.1, 1.8, "finger torque limit while opening [N m]")
     k_hold: float = param(4.0, 0.0, 20.0, "hold the palm's position across the normal and its orientation at this gain [1/s] (0 = pure velocity, the arm may creep)")
-    feedforward: bool = param(True, doc="raise the hand at the rate the opening fingertips reach down toward the surface, so they do not dig in and shove the hand and the object (the counterpart of the grasp's feedforward; an addition to the paper)")
+    feedforward: bool = param(True, doc="raise the hand at the rate the opening fingertips reach down (the counterpart of the grasp's feedforward; an addition to the paper), so they do not dig into the surface and shove the hand and the object")
+    tip_floor: bool = param(False, doc="while opening, raise the hand when the lowest fingertip would go below the surface (its level as found by the landing), so the opening tips slide out along it instead of digging in and shoving the hand and the object (an addition to the paper, the counterpart of the grasp's feedforward)")
+    tip_clearance: float = param(0.002, -0.01, 0.03, "keep the lowest fingertip this far above the surface level [m]")
+    k_floor: float = param(5.0, 0.0, 50.0, "gain of the tip floor [1/s]")
+    floor_speed: float = param(0.04, 0.0, 0.1, "cap on the tip floor's hand speed [m/s]")
     retreat: float = param(0.10, 0.0, 0.4, "back away this far after opening [m]")
     retreat_speed: float = param(0.04, 0.005, 0.3, "retreat speed [m/s]")
 
@@ -145,6 +149,7 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
     wp = 0
     cmd = finger_cmd(np.maximum(wps[0], 0.0), spread, p.finger_speed, p.finger_torque)
     t0 = state.robot.t
+    level = ctx.memory.get("surface_level")  # the surface along n, found by the landing
     depth_prev = _tip_depth(robot)
     while True:
         fw = ff.update(state, robot.ft_rotation())
@@ -157,6 +162,10 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
         if p.feedforward:  # the opening tips reach down: take the hand up by as much
             v_n += float(np.clip((depth_prev - depth) / ctx.dt, -0.1, 0.0))
         depth_prev = depth
+        if p.tip_floor and level is not None:
+            # the opening tips reach down: take the hand up so the lowest stays on the surface
+            low = float(np.min(robot.fingertips() @ n)) - level - p.tip_clearance
+            v_n += float(np.clip(p.k_floor * low, -p.floor_speed, 0.0))  # v_n < 0: away from the surface
         h = state.robot.hand
         if all(s in (FingerStatus.REACHED, FingerStatus.STALLED) for s in h.status[:3]):
             wp += 1  # every finger at its waypoint: the next one (synchronised opening)

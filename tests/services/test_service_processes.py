@@ -37,6 +37,10 @@ def test_killing_the_controller_holds_the_driver_and_it_is_restarted(fresh_stack
         time.sleep(0.1)
     assert new["restarts"] == 1
     assert "controller" in c.alive()
+    deadline = time.monotonic() + 10
+    while c.controller_status()["states"] == 0:  # the new controller is in the loop
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
     # the driver stays in HOLD until an explicit re-arm; then the new controller works
     time.sleep(0.2)
     assert c.wait_state(lambda s: True).mode == Mode.HOLD
