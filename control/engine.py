@@ -73,12 +73,14 @@ class Context:
     dt: float
     memory: dict[str, Any] = field(default_factory=dict)  # shared between the stages of a sequence
 
-    def record(self, stage: str = "misc", **values: Any) -> None:
+    def record(self, stage: str | None = None, **values: Any) -> None:
         """Add to this tick's row of the stage's time series (a call with `t` starts a row).
 
         The series is {stage: {column: [values...]}}, columns aligned on `t`
         (None where a column had no value that tick).
         """
+        stage = stage or self.memory.get("_stage", "misc")
+        self.memory["_stage"] = stage
         cols = self.series.setdefault(stage, {})
         rows = len(cols.get("t", []))
         if "t" in values:

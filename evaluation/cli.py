@@ -128,10 +128,17 @@ def main(args: argparse.Namespace) -> int:
         report["series"] = series_box[0]
     print(markdown(report))
     if args.json:
-        Path(args.json).write_text(json.dumps(report, indent=1))
+        Path(args.json).write_text(json.dumps(report, indent=1, default=_plain))
     if args.plots:
         write_plots(report, Path(args.plots), args)
     return 0
+
+
+def _plain(o: Any) -> Any:
+    """numpy scalars and arrays to JSON."""
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def sweep_of(report: dict[str, Any]) -> dict[str, Any]:

@@ -13,8 +13,13 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 def _col(stage: dict[str, list[Any]], key: str) -> np.ndarray:
-    vals = stage.get(key, [])
-    rows = [v if v is not None else np.nan for v in vals]
+    vals = list(stage.get(key, []))
+    n = len(stage.get("t", []))
+    if len(vals) != n:  # a column that was not recorded every tick: pad to the time axis
+        vals = (vals + [None] * n)[:n]
+    width = next((len(v) for v in vals if isinstance(v, list)), None)
+    blank = [np.nan] * width if width else np.nan
+    rows = [v if v is not None else blank for v in vals]
     try:
         return np.array(rows, dtype=float)
     except (TypeError, ValueError):
@@ -121,6 +126,35 @@ def sweep_plot(sweep: dict[str, Any], out: Path) -> Path:
     ax.set_ylabel("success [%]")
     ax.set_ylim(0, 105)
     ax.legend()
+    fig.tight_layout()
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
+
+
+def replay_plot(topics: dict[str, list[tuple[int, dict[str, Any]]]], out: Path) -> Path:
+    """Joint positions, strains and wrist force of a recording, against time."""
+    import matplotlib.pyplot as plt
+
+    states = [m for _, m in topics.get("state", [])]
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    if states:
+        t = np.array([s.get("t", 0.0) for s in states])
+        q = np.array([s["arm"]["q"] for s in states])
+        strain = np.array([s["hand"]["strain"] for s in states])
+        force = np.array([s["ft"]["force"] for s in states])
+        for i in range(q.shape[1]):
+            ax[0].plot(t, q[:, i], label=f"J{i + 1}")
+        for i in range(3):
+            ax[1].plot(t, strain[:, i], label=f"F{i + 1}")
+        for i, n in enumerate("xyz"):
+            ax[2].plot(t, force[:, i], label=f"F{n}")
+        for a in ax:
+            a.legend(fontsize=7, loc="upper right")
+    ax[0].set_ylabel("joint [rad]")
+    ax[1].set_ylabel("strain [counts]")
+    ax[2].set_ylabel("wrist force [N]")
+    ax[2].set_xlabel("driver time [s]")
     fig.tight_layout()
     fig.savefig(out, dpi=90)
     plt.close(fig)

@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from evaluation.trials import TrialResult, TrialSpec, run_trial, trial_seed
+from services.client import ServiceError, Unreachable
 
 PAPER_ERROR = {"position_m": [0.01, 0.02], "orientation_deg": [5.0, 10.0]}
 
@@ -97,11 +98,15 @@ def run_all(make_client: Callable[[str], Any], robots: Sequence[str], specs: Seq
                     return
                 try:
                     res = run_trial(client, spec, robot, timeout=timeout)
-                except Exception as exc:  # the robot is gone: give the trial to another
+                except Unreachable as exc:  # the robot is gone: give the trial to another
                     work.put(spec)
                     with lock:
                         errors.append(f"{robot}: {exc}")
                     return
+                except ServiceError as exc:  # the robot refused this trial: a bug to report
+                    with lock:
+                        errors.append(f"{robot}: {exc}")
+                    raise
                 with lock:
                     results.append(res)
                 if progress is not None:

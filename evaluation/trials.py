@@ -57,7 +57,7 @@ class TrialResult:
 def trial_seed(seed: int, name: str, index: int) -> int:
     """A seed per (run seed, object, trial): independent of which robot runs it."""
     h = hashlib.sha256(f"{seed}/{name}/{index}".encode()).digest()
-    return int.from_bytes(h[:4], "little")
+    return int.from_bytes(h[:4], "little") & 0x7FFFFFFF
 
 
 def _angle_deg(q1: list[float], q2: list[float]) -> float:
@@ -81,7 +81,7 @@ def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0) 
     moved = end - start
     offset = np.array(DEFAULT_OFFSET)
     place_err = float(np.linalg.norm(moved[:2] - offset[:2]))
-    placed = place_err < PLACE_TOLERANCE_M and abs(moved[2]) < REST_TOLERANCE_M
+    placed = bool(place_err < PLACE_TOLERANCE_M and abs(moved[2]) < REST_TOLERANCE_M)
     claimed = bool(reply.get("success"))
     success = claimed and placed
     if not claimed:

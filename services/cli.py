@@ -11,6 +11,7 @@ import argparse
 import json
 import logging
 import signal
+import subprocess
 import sys
 import threading
 from pathlib import Path
@@ -63,6 +64,23 @@ def cmd_launch(args: argparse.Namespace) -> int:
     extra: dict[str, Any] = {}
     if args.primitives:
         extra["primitives"] = args.primitives
+    child_mode = args.child_mode
+    zenoh_file = args.config
+    if args.deploy:
+        dep = load_deployment(args.deploy)
+        zenoh_file = dep.get("router", zenoh_file)
+        extra["child_config_files"] = {k: dep[k] for k in ("driver", "controller") if k in dep}
+        child_mode = dep.get("child_mode", "client")
+    recorder = None
+    if args.record:
+        listen = (args.listen or [DEFAULT_ENDPOINT])[0]
+        from services.zenoh_config import local_endpoints
+
+        argv = [sys.executable, "-m", "services.recorder", "--robot", args.robot, "--out", args.record,
+                "--connect", local_endpoints([listen])[0]]
+        if args.deploy and "recorder" in dep:
+            argv += ["--config", dep["recorder"]]
+        recorder = subprocess.Popen(argv, start_new_session=True)
     config = SupervisorConfig(
         robot=args.robot,
         driver=args.driver,
@@ -70,14 +88,49 @@ def cmd_launch(args: argparse.Namespace) -> int:
         clock=args.clock,
         listen=tuple(args.listen or [DEFAULT_ENDPOINT]),
         connect=tuple(args.connect or ()),
-        zenoh_config_file=args.config,
-        child_mode=args.child_mode,
+        zenoh_config_file=zenoh_file,
+        child_mode=child_mode,
         watchdog_ms=args.watchdog_ms,
         log_level=args.log,
         nice=args.nice,
         **extra,
     )
-    return main(config, _stop_on_signals())
+    try:
+        return main(config, _stop_on_signals())
+    finally:
+        if recorder is not None:
+            recorder.send_signal(signal.SIGTERM)
+            try:
+                recorder.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                recorder.kill()
+
+
+def load_deployment(path: str) -> dict[str, Any]:
+    """A deployment file: per-process Zenoh configs, paths relative to the file."""
+    base = Path(path).resolve().parent
+    try:
+        dep = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"--deploy {path}: {exc}") from None
+    if not isinstance(dep, dict):
+        raise ValueError(f"--deploy {path}: expected a JSON object")
+    allowed = {"router", "driver", "controller", "recorder", "client", "child_mode"}
+    unknown = set(dep) - allowed
+    if unknown:
+        raise ValueError(f"--deploy {path}: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
+    out: dict[str, Any] = {}
+    for k, v in dep.items():
+        if k == "child_mode":
+            if v not in ("peer", "client"):
+                raise ValueError(f"--deploy {path}: child_mode must be 'peer' or 'client'")
+            out[k] = v
+            continue
+        f = (base / str(v)).resolve()
+        if not f.is_file():
+            raise ValueError(f"--deploy {path}: {k}: {f} is not a file")
+        out[k] = str(f)
+    return out
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -234,7 +287,36 @@ def cmd_demo(args: argparse.Namespace) -> int:
         clock=args.clock,
         primitive=args.primitive,
         params=params,
+        video=args.video,
     )
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from evaluation.cli import main as eval_main
+
+    return eval_main(args)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from services.recorder import read
+
+    if not Path(args.file).is_file():
+        print(f"grasp-hal replay: {args.file}: no such file", file=sys.stderr)
+        return EXIT_ERROR
+    topics = read(args.file)
+    summary: dict[str, Any] = {}
+    for topic, msgs in topics.items():
+        t = [m[0] for m in msgs]
+        rate = (len(t) - 1) / ((t[-1] - t[0]) * 1e-9) if len(t) > 1 and t[-1] > t[0] else None
+        summary[topic] = {"messages": len(msgs), "rate_hz": rate}
+    events = [m for _, m in topics.get("events", [])]
+    _print({"file": args.file, "topics": summary, "events": events if args.events else len(events)})
+    if args.plot:
+        from evaluation.plots import replay_plot
+
+        out = replay_plot(topics, Path(args.plot))
+        print(f"grasp-hal replay: wrote {out}", file=sys.stderr)
+    return EXIT_OK
 
 
 # -------------------------------------------------------------------- parser
@@ -276,6 +358,10 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--connect", action="append", metavar="EP", help="further routers to connect to")
     p.add_argument("--config", metavar="FILE", help="JSON5 Zenoh config for every process")
+    p.add_argument("--deploy", metavar="FILE",
+                   help='deployment JSON: {"router": R.json5, "driver": D.json5, "controller": C.json5, '
+                        '"child_mode": "client"} (paths relative to it), e.g. deploy/secure.json')
+    p.add_argument("--record", metavar="FILE.mcap", help="record state, commands and events to MCAP")
     p.add_argument("--object", help="sim: object placed in the scene at start")
     p.add_argument("--watchdog-ms", type=float, default=10.0, help="command watchdog [ms]")
     p.add_argument(
@@ -367,13 +453,26 @@ def parser() -> argparse.ArgumentParser:
     b.set_defaults(fn=cmd_bench)
 
     p = sub.add_parser("demo", help="lockstep sim stack, reset a trial, pick and place, shut down")
-    p.add_argument("--object", default="hammer")
+    p.add_argument("--object", default="maglite")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--video", metavar="FILE.mp4", help="render the run offscreen into this file")
     p.add_argument("--clock", choices=["realtime", "lockstep"], default="lockstep")
     p.add_argument("--primitive", default="pick_and_place")
     p.add_argument("--params", metavar="JSON")
     p.add_argument("--timeout", type=float, default=300.0)
     p.set_defaults(fn=cmd_demo)
+
+    from evaluation.cli import add_arguments as eval_arguments
+
+    p = sub.add_parser("eval", help="randomized repeatability trials through the service (Table 1)")
+    eval_arguments(p)
+    p.set_defaults(fn=cmd_eval)
+
+    p = sub.add_parser("replay", help="print (or plot) an MCAP recording")
+    p.add_argument("file")
+    p.add_argument("--plot", metavar="FILE.png", help="plot joint positions, strains and wrist force")
+    p.add_argument("--events", action="store_true", help="print every primitive event")
+    p.set_defaults(fn=cmd_replay)
     return ap
 
 

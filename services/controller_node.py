@@ -173,9 +173,7 @@ class ControllerNode:
         prev = self.last_state
         if prev is not None and state.seq > prev.seq + 1:
             self.skipped += state.seq - prev.seq - 1  # realtime and late: the newest state wins
-        if prev is not None and prev.mode == Mode.ACTIVE and state.mode == Mode.IDLE:
-            # the engine would wait for a re-arm; a goal interrupted by a reset ends here
-            self._abort("aborted: the driver went IDLE (a trial reset?)")
+        # (a goal interrupted by a reset, ACTIVE -> IDLE, is ended by the engine itself)
         try:
             with self.lock:
                 cmd = self.engine.step(state)
@@ -243,15 +241,16 @@ class ControllerNode:
         t.start()
 
     def _await_newer_state(self, timeout: float = 0.1) -> None:
-        """If the driver looked held, wait for one more state: a re-arm that the
-        client saw answered may not have reached us yet through the state topic."""
+        """Start from a state published after the request arrived: a reset or a
+        re-arm that the client saw answered may not have reached us yet through
+        the state topic (its old mode would decide the start)."""
         s = self.last_state
-        if s is None or s.mode in (Mode.ACTIVE, Mode.IDLE):
+        if s is None:
             return
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             latest = self.last_state
-            if latest is not None and latest.seq > s.seq:
+            if latest is not None and latest.seq > s.seq + 1:
                 return
             time.sleep(0.001)
 

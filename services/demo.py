@@ -14,12 +14,13 @@ from services.zenoh_config import free_port
 
 
 def main(
-    object_name: str = "hammer",
+    object_name: str = "maglite",
     seed: int = 0,
     timeout: float = 300.0,
     clock: str = "lockstep",
     primitive: str = "pick_and_place",
     params: dict[str, Any] | None = None,
+    video: str | None = None,
 ) -> int:
     """0 when the primitive succeeds, 1 when it fails, 2 when the stack did not come up."""
     ep = f"tcp/127.0.0.1:{free_port()}"
@@ -41,19 +42,30 @@ def main(
             trial = c.reset(object=object_name, seed=seed)
             true, seen = _fmt(trial["true"]["pos"]), _fmt(trial["perceived"]["pos"])
             print(f"demo: object at {true} (perceived {seen})", file=sys.stderr)
+            if video:
+                c.query(c.keys.sim_video, {"path": video}, timeout=10.0)
             t0 = time.monotonic()
             try:
                 reply = c.run(primitive, params=params, timeout=timeout)
             except ServiceError as exc:
                 print(json.dumps(exc.body, indent=2))
                 return 1
+            finally:
+                if video:
+                    frames = c.query(c.keys.sim_video, {"stop": True}, timeout=60.0).get("frames")
+                    print(f"demo: wrote {frames} frames to {video}", file=sys.stderr)
             reply["wall_clock_s"] = round(time.monotonic() - t0, 2)
-            try:
-                reply["object_pose_after"] = c.object_pose()
-            except ServiceError:
-                pass
+            placed = True
+            if primitive == "pick_and_place":
+                # scored from the simulator's truth, which the controller never saw
+                after = c.object_pose()
+                moved = [a - b for a, b in zip(after["pos"], trial["true"]["pos"])]
+                offset = (params or {}).get("offset", [0.0, 0.12, 0.0])
+                err = ((moved[0] - offset[0]) ** 2 + (moved[1] - offset[1]) ** 2) ** 0.5
+                placed = err < 0.05 and abs(moved[2]) < 0.02
+                reply["truth"] = {"object_moved_m": moved, "placement_error_m": err, "placed": placed}
             print(json.dumps(reply, indent=2))
-            return 0 if reply.get("success") else 1
+            return 0 if reply.get("success") and placed else 1
     finally:
         sup.stop()
 

@@ -77,6 +77,8 @@ class Counters:
     stale: int = 0  # commands older than the arm tick, ignored
     nonfinite: int = 0
     faults: int = 0
+    too_old: int = 0  # commands answering a state older than the watchdog, never applied
+    max_age: int = 0  # oldest state an applied command answered [ticks before the newest]
 
 
 class DriverCore:
@@ -97,6 +99,7 @@ class DriverCore:
         self._sent_hand: HandCommand | None = None  # what the hand was last sent
         self._fresh_at = 0.0  # when the last fresh command was applied (or the arm)
         self._ticks_without = 0
+        self._old_seq = -1  # the last too-old command counted
         self.trial: dict[str, Any] | None = None
         self.last_robot = driver.read()
 
@@ -224,6 +227,15 @@ class DriverCore:
         fresh = cmd is not None and cmd.seq > self.cmd_seq and cmd.seq >= self.arm_seq
         if cmd is not None and cmd.seq < self.arm_seq and cmd.seq > self.cmd_seq:
             self.count.stale += 1
+        age = 0 if cmd is None else self.seq - cmd.seq  # ticks since the state it answers
+        if fresh and age > self.config.watchdog_ticks:
+            # computed for a robot older than the watchdog (a delayed or replayed
+            # message): never applied; the watchdog holds if nothing newer comes
+            assert cmd is not None
+            if cmd.seq != self._old_seq:
+                self.count.too_old += 1
+                self._old_seq = cmd.seq
+            fresh = False
         tau = None
         if fresh:
             assert cmd is not None
@@ -262,6 +274,7 @@ class DriverCore:
             return
         self.cmd_seq = cmd.seq
         self.count.applied += 1
+        self.count.max_age = max(self.count.max_age, age)
 
     def _watchdog_expired(self, now: float) -> bool:
         if self.config.clock == "lockstep":
@@ -320,5 +333,7 @@ class DriverCore:
             "stale": c.stale,
             "nonfinite": c.nonfinite,
             "faults": c.faults,
+            "too_old": c.too_old,
+            "max_age_ticks": c.max_age,
             "q": None if self.last_robot is None else np.asarray(self.last_robot.arm.q).tolist(),
         }

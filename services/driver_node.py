@@ -11,15 +11,22 @@ Exit codes: 0 clean stop, 2 bad config, 3 the driver could not be configured.
 
 from __future__ import annotations
 
+import os
+
+# offscreen rendering (sim/video) without a display; must precede `import mujoco`
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import argparse
 import logging
 import math
 import os
 import queue
+import random
 import signal
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -163,14 +170,19 @@ class DriverNode:
         self._ppid = os.getppid()
         self._orphan_at: float | None = None
         self._supervisor_seen = False
+        self.command_faults = CommandFaults.from_env()
+        if self.command_faults is not None:
+            log.warning("TEST-ONLY command fault injection: %s", self.command_faults.describe())
 
     # -------------------------------------------------------- zenoh callbacks
 
     def _on_command(self, sample: zenoh.Sample) -> None:
+        self._on_command_bytes(sample.payload.to_bytes())
+
+    def _on_command_bytes(self, raw: bytes) -> None:
         """Queue the bytes of every command (the loop decodes them: a short
         callback, no GIL contention with the tick; each bad one is counted)."""
         t = time.monotonic()
-        raw = sample.payload.to_bytes()
         seq = _peek_seq(raw)
         with self._lock:
             if len(self._pending) >= MAX_PENDING:  # a flood: drop without decoding
@@ -303,7 +315,8 @@ class DriverNode:
                 ) from None
             if release:
                 return {"by": "driver", **core.release()}
-            return {"by": "driver", **core.estop(f"e-stop: {reason}")}
+            # the state after `seq` (the next tick's) is the first one in ESTOP
+            return {"by": "driver", **core.estop(f"e-stop: {reason}"), "seq": core.seq}
         if kind == "estop_topic":
             core.estop(f"e-stop (topic): {req.get('reason') or 'requested'}")
             return {}
@@ -334,7 +347,25 @@ class DriverNode:
             except ConfigurationError as exc:
                 raise RequestError("no_object", str(exc)) from None
             return {"pos": pos, "quat": quat, "frame": "robot base (DH frame 0)"}
+        if kind == "video":
+            return self._video(req)
         raise RequestError("internal", f"unknown request kind {kind!r}")
+
+    def _video(self, req: dict[str, Any]) -> dict[str, Any]:
+        only_keys(req, {"path", "fps", "stop"}, "sim/video")
+        if get_bool(req, "stop", "sim/video"):
+            return {"frames": self.driver.stop_video()}
+        path = get_str(req, "path", "sim/video")
+        if not path or not path.lower().endswith((".mp4", ".gif")):
+            raise RequestError("bad_request", "sim/video.path: expected a file name ending .mp4 or .gif")
+        fps = get_int(req, "fps", "sim/video", 30)
+        if not 1 <= fps <= 60:
+            raise RequestError("bad_request", f"sim/video.fps: {fps} outside 1..60")
+        try:
+            self.driver.start_video(path, fps=fps)
+        except Exception as exc:  # no EGL, no ffmpeg: say so, keep running
+            raise RequestError("unsupported", f"sim/video: cannot render ({type(exc).__name__}: {exc})") from None
+        return {"path": path, "fps": fps}
 
     def _reset(self, req: dict[str, Any]) -> dict[str, Any]:
         only_keys(req, {"object", "seed", "perception_error", "position", "yaw"}, "sim/reset")
@@ -411,8 +442,11 @@ class DriverNode:
         )
         self.perception_pub = session.declare_publisher(k.perception, encoding=MSGPACK)
         # keep every declaration referenced: a dropped token is undeclared
+        on_command = self._on_command
+        if self.command_faults is not None:  # test-only transport faults (env)
+            on_command = self.command_faults.wrap(self._on_command_bytes)
         self._decl: list[Any] = [
-            session.declare_subscriber(k.command, self._on_command),
+            session.declare_subscriber(k.command, on_command),
             session.declare_subscriber(k.estop, self._on_estop_topic),
         ]
         served = [
@@ -427,6 +461,7 @@ class DriverNode:
                 ("reset", k.sim_reset),
                 ("fault", k.sim_fault),
                 ("object_pose", k.sim_object_pose),
+                ("video", k.sim_video),
             ]
         for kind, key in served:
             self._decl.append(session.declare_queryable(key, self._on_query(kind), complete=True))
@@ -506,6 +541,7 @@ class DriverNode:
         self.core.count.missed = 0
         self.core.count.ticks = 0
         self.core.count.applied = 0
+        self.core.count.max_age = 0
 
     def status(self) -> dict[str, Any]:
         return {
@@ -523,7 +559,89 @@ class DriverNode:
             "lockstep_missed": self.lockstep_missed,
             "latency_us": self.latency.summary(1e6),
             "tick_us": self.tick_time.summary(1e6),
+            **({} if self.command_faults is None else {"fault_injection": self.command_faults.status()}),
         }
+
+
+class CommandFaults:
+    """TEST-ONLY transport faults on the incoming commands, before the loop sees them.
+
+    Off unless the environment asks for it (the supervisor passes its own
+    environment to its children):
+
+    - ``GRASP_HAL_FAULT_COMMAND_DROP=P``: drop each command with probability P (0..1);
+    - ``GRASP_HAL_FAULT_COMMAND_DELAY_MS=MS``: deliver each one MS later (0..1000);
+    - ``GRASP_HAL_FAULT_SEED=N``: seed of the drops (default 0).
+
+    Reliability tests use it to check that late commands are never applied
+    and that the watchdog holds (tests/reliability, RELIABILITY.md). Never set
+    it on a real robot.
+    """
+
+    def __init__(self, drop: float = 0.0, delay_ms: float = 0.0, seed: int = 0) -> None:
+        if not (math.isfinite(drop) and 0.0 <= drop <= 1.0):
+            raise ValueError(f"GRASP_HAL_FAULT_COMMAND_DROP: expected 0..1, got {drop!r}")
+        if not (math.isfinite(delay_ms) and 0.0 <= delay_ms <= 1000.0):
+            raise ValueError(f"GRASP_HAL_FAULT_COMMAND_DELAY_MS: expected 0..1000, got {delay_ms!r}")
+        self.drop, self.delay = drop, delay_ms / 1e3
+        self.rng = random.Random(seed)
+        self.seen = self.dropped = self.delayed = 0
+        self._queue: deque[tuple[float, bytes]] = deque()
+        self._ready = threading.Condition()
+
+    @classmethod
+    def from_env(cls, env: Any = None) -> CommandFaults | None:
+        env = os.environ if env is None else env
+        drop = env.get("GRASP_HAL_FAULT_COMMAND_DROP", "")
+        delay = env.get("GRASP_HAL_FAULT_COMMAND_DELAY_MS", "")
+        if not drop and not delay:
+            return None
+        return cls(float(drop or 0), float(delay or 0), int(env.get("GRASP_HAL_FAULT_SEED", "0")))
+
+    def describe(self) -> str:
+        return f"drop {self.drop:g}, delay {self.delay * 1e3:g} ms"
+
+    def status(self) -> dict[str, Any]:
+        return {
+            "drop": self.drop,
+            "delay_ms": self.delay * 1e3,
+            "seen": self.seen,
+            "dropped": self.dropped,
+            "delayed": self.delayed,
+        }
+
+    def wrap(self, deliver: Any) -> Any:
+        if self.delay > 0:
+            threading.Thread(target=self._deliver_late, args=(deliver,), daemon=True).start()
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            self.seen += 1
+            if self.drop and self.rng.random() < self.drop:
+                self.dropped += 1
+                return
+            raw = sample.payload.to_bytes()
+            if self.delay <= 0:
+                deliver(raw)
+                return
+            with self._ready:
+                self._queue.append((time.monotonic() + self.delay, raw))
+                self._ready.notify()
+
+        return on_sample
+
+    def _deliver_late(self, deliver: Any) -> None:
+        while True:
+            with self._ready:
+                while not self._queue:
+                    self._ready.wait()
+                due, raw = self._queue[0]
+                wait = due - time.monotonic()
+                if wait > 0:
+                    self._ready.wait(wait)
+                    continue
+                self._queue.popleft()
+            self.delayed += 1
+            deliver(raw)
 
 
 def _peek_seq(raw: bytes) -> int | None:

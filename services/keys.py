@@ -126,6 +126,11 @@ class Keys:
         return self._k("sim/fault")
 
     @property
+    def sim_video(self) -> str:
+        """Sim: start ({"path": FILE.mp4, "fps": 30}) or stop ({"stop": true}) an offscreen video."""
+        return self._k("sim/video")
+
+    @property
     def sim_object_pose(self) -> str:
         return self._k("sim/object_pose")
 

@@ -77,11 +77,21 @@ class Recorder:
                 self.file.close()
 
 
-def main(out: str, robot: str, connect: list[str], stop: threading.Event | None = None) -> int:
+def main(out: str, robot: str, connect: list[str], stop: threading.Event | None = None,
+         config_file: str | None = None, connect_timeout: float = 30.0) -> int:
     stop = stop or threading.Event()
+    cfg = ZenohConfig(mode="client", connect=tuple(connect), config_file=config_file)
+    deadline = time.monotonic() + connect_timeout
+    while True:  # the router may still be starting
+        try:
+            session = open_session(cfg)
+            break
+        except ConnectionError:
+            if time.monotonic() > deadline or stop.is_set():
+                raise
+            time.sleep(0.2)
     rec = Recorder(out, robot)
-    cfg = ZenohConfig(mode="client", connect=tuple(connect))
-    with open_session(cfg) as session:
+    with session:
         subs = []
         for topic in TOPICS:
             key = getattr(rec.keys, topic, None) or f"{rec.keys.prefix}/{topic}"
@@ -104,11 +114,12 @@ def cli(argv: list[str] | None = None) -> int:
     p.add_argument("--robot", default="wam0")
     p.add_argument("--connect", action="append", default=None)
     p.add_argument("--out", required=True)
+    p.add_argument("--config", help="JSON5 Zenoh config (credentials)")
     a = p.parse_args(argv)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    return main(a.out, a.robot, a.connect or ["tcp/127.0.0.1:7447"], stop)
+    return main(a.out, a.robot, a.connect or ["tcp/127.0.0.1:7447"], stop, a.config)
 
 
 def read(path: str | Path) -> dict[str, list[tuple[int, dict[str, Any]]]]:

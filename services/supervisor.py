@@ -77,6 +77,9 @@ class SupervisorConfig:
         listen: the router's endpoints (the launch endpoint).
         connect: further endpoints the router connects to (other routers).
         zenoh_config_file: JSON5 Zenoh config for every process (TLS, auth).
+        child_config_files: per-child JSON5 Zenoh configs ("driver", "controller"),
+            e.g. each with its own user/password behind a router with an ACL
+            (`zenoh_config_file` is then the router's).
         child_mode: ``peer`` (direct driver-controller link) or ``client`` (all via the router).
         child_listen: what each peer child listens on.
         primitives: registry of the controller (``module:ATTRIBUTE``).
@@ -96,6 +99,7 @@ class SupervisorConfig:
     listen: tuple[str, ...] = (DEFAULT_ENDPOINT,)
     connect: tuple[str, ...] = ()
     zenoh_config_file: str | None = None
+    child_config_files: dict[str, str] = field(default_factory=dict)
     child_mode: str = "peer"
     child_listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
     primitives: str = "control.primitives:PRIMITIVES"
@@ -133,13 +137,13 @@ class SupervisorConfig:
             config_file=self.zenoh_config_file,
         )
 
-    def child_zenoh(self) -> ZenohConfig:
+    def child_zenoh(self, name: str = "") -> ZenohConfig:
         listen = self.child_listen if self.child_mode == "peer" else ()
         return ZenohConfig(
             mode=self.child_mode,
             listen=listen,
             connect=local_endpoints(self.listen),
-            config_file=self.zenoh_config_file,
+            config_file=self.child_config_files.get(name, self.zenoh_config_file),
         )
 
     def driver_node(self) -> DriverNodeConfig:
@@ -153,7 +157,7 @@ class SupervisorConfig:
             force_limit_n=self.force_limit_n,
             supervised=True,
             nice=self.nice,
-            zenoh=self.child_zenoh(),
+            zenoh=self.child_zenoh("driver"),
         )
 
     def controller_node(self) -> ControllerNodeConfig:
@@ -164,7 +168,7 @@ class SupervisorConfig:
             dt=dt,
             supervised=True,
             nice=self.nice,
-            zenoh=self.child_zenoh(),
+            zenoh=self.child_zenoh("controller"),
         )
 
 

@@ -41,17 +41,18 @@ def baseline_pick_and_place(ctx: Context, raw: dict) -> Prim:
                            current_x=ctx.robot.palm_pose().rot[:, 0])
     hand = finger_cmd((pre.inner,) * 3, pre.spread, 1.5, 1.0)
     ok = yield from move_to_pose(ctx, pos + n * 0.08, rot, speed=0.12, hand=hand, first=state, tol=0.01)
-    if ok:
-        ok = yield from move_to_pose(ctx, pos, rot, speed=0.06)
     if not ok:
-        return Outcome(False, "approach", "could not reach the grasp pose", {})
+        return Outcome(False, "approach", "could not reach the pre-grasp pose", {})
+    # a planned trajectory ends where it ends: if the fingertips meet the table early
+    # (perception error), the position controller stops there and the fingers close anyway
+    reached = yield from move_to_pose(ctx, pos, rot, speed=0.06, timeout_s=6.0)
     state = yield Action(xdot=np.zeros(6), hand=finger_cmd((p.close_inner,) * 3, pre.spread, 1.0, p.finger_torque))
     t0 = state.robot.t
     while state.robot.t - t0 < 0.1 or not all_settled(state):
         if state.robot.t - t0 > 6:
             break
         state = yield Action(xdot=np.zeros(6))
-    metrics: dict = {"final_inner": state.robot.hand.inner.tolist()}
+    metrics: dict = {"final_inner": state.robot.hand.inner.tolist(), "grasp_pose_reached": bool(reached)}
     out = yield from lifting(ctx, LiftParams(height=p.lift_height), state)
     metrics.update(out.metrics)
     if not out.success:

@@ -20,6 +20,7 @@ class LiftParams:
     height: float = param(0.12, 0.01, 0.4, "lift height along the surface normal [m]")
     speed: float = param(0.06, 0.005, 0.3, "lift speed [m/s]")
     hold_torque: float = param(1.5, 0.1, 1.8, "finger torque while holding [N m]")
+    squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
     min_payload_fraction: float = param(0.4, 0.0, 1.0, "held if the wrist feels this fraction of the expected weight")
 
 
@@ -29,11 +30,13 @@ class TransportParams:
     offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "used when destination is all zero: move by this [m]", size=3)
     speed: float = param(0.10, 0.01, 0.5, "transport speed [m/s]")
     hold_torque: float = param(1.5, 0.1, 1.8, "finger torque while holding [N m]")
+    squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
 
 
-def squeeze(state, torque: float):  # noqa: ANN001, ANN201
+def squeeze(state, torque: float, advance: float = 0.25):  # noqa: ANN001, ANN201
+    """Hold the grasp: finger goals `advance` [rad] past where the fingers are, at `torque`."""
     h = state.robot.hand
-    return finger_cmd(np.minimum(h.inner + 0.25, 2.4), h.spread, 0.5, torque)
+    return finger_cmd(np.minimum(h.inner + advance, 2.4), h.spread, 0.5, torque)
 
 
 def lift(ctx: Context, raw: dict) -> Prim:
@@ -48,7 +51,7 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
     pose = robot.palm_pose()
     start = pose.pos.copy()
     target = start + n * p.height
-    ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque),
+    ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance),
                                  timeout_s=p.height / p.speed * 3 + 2, first=state)
     ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
     for _ in range(60):  # 120 ms to read the payload through the filter
@@ -86,7 +89,7 @@ def transporting(ctx: Context, p: TransportParams, state) -> Prim:  # noqa: ANN0
     if not np.any(dest):
         dest = pose.pos + np.array(p.offset)
     ctx.memory["destination"] = dest.copy()
-    ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque),
+    ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance),
                                  timeout_s=np.linalg.norm(dest - pose.pos) / p.speed * 3 + 2, first=state)
     err = float(np.linalg.norm(ctx.robot.palm_pose().pos - dest))
     if not ok and err > 0.015:

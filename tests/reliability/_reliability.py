@@ -1,0 +1,193 @@
+"""Helpers of the reliability tests: stacks with fault injection, a state log,
+the palm from joint states, figures for RELIABILITY.md.
+
+The stacks are the real programs (`grasp-hal launch`, or the driver and the
+controller started by hand) on loopback or in network namespaces made here;
+see tests/services/_service_stack.py for the launcher they reuse.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "services"))
+
+from _service_stack import ROOT, Stack, launch, pid_gone, wait_gone  # noqa: E402
+
+from hal.errors import MessageError  # noqa: E402
+from hal.messages import Mode, StateMsg, decode_state  # noqa: E402
+
+__all__ = [
+    "ROOT",
+    "FIGURES",
+    "Stack",
+    "StateLog",
+    "figure",
+    "launch",
+    "launch_with_env",
+    "listen_ports",
+    "palm_of",
+    "pid_gone",
+    "wait_gone",
+]
+
+#: Figures measured by the tests of this run: name -> (value, unit, note).
+FIGURES: dict[str, tuple[str, str]] = {}
+FIGURES_FILE = Path(os.environ.get("GRASP_HAL_RELIABILITY_FIGURES", HERE / ".figures.json"))
+
+
+def figure(name: str, value: str, how: str = "") -> None:
+    """Print a measured figure (pytest -s shows it) and keep it for the summary."""
+    FIGURES[name] = (value, how)
+    print(f"\n[reliability] {name}: {value}" + (f"  ({how})" if how else ""), flush=True)
+
+
+def launch_with_env(tmp_path: Path, env: dict[str, str], *args: str) -> Stack:
+    """`launch` with extra environment variables (the supervisor passes its
+    environment on to the driver and the controller)."""
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        return launch(tmp_path, *args)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+# ------------------------------------------------------------------ states
+
+
+@dataclass(frozen=True)
+class Seen:
+    at: float  # time.monotonic() of arrival in this process
+    state: StateMsg
+
+
+class StateLog:
+    """Every state message of a session, with its arrival time."""
+
+    def __init__(self, session: zenoh.Session, key: str = "grasp/wam0/state") -> None:
+        self._lock = threading.Lock()
+        self._cv = threading.Condition(self._lock)
+        self.items: list[Seen] = []
+        self._sub = session.declare_subscriber(key, self._on)
+
+    def _on(self, sample: zenoh.Sample) -> None:
+        t = time.monotonic()
+        try:
+            s = decode_state(sample.payload.to_bytes())
+        except MessageError:
+            return
+        with self._cv:
+            self.items.append(Seen(t, s))
+            self._cv.notify_all()
+
+    def close(self) -> None:
+        try:
+            self._sub.undeclare()
+        except zenoh.ZError:
+            pass
+
+    def snapshot(self) -> list[Seen]:
+        with self._lock:
+            return list(self.items)
+
+    def latest(self) -> Seen | None:
+        with self._lock:
+            return self.items[-1] if self.items else None
+
+    def wait(
+        self, pred: Callable[[StateMsg], bool], timeout: float = 5.0, start: int = 0
+    ) -> tuple[int, Seen]:
+        """(index, item) of the first state from index `start` on matching `pred`."""
+        deadline = time.monotonic() + timeout
+        with self._cv:
+            i = start
+            while True:
+                while i < len(self.items):
+                    if pred(self.items[i].state):
+                        return i, self.items[i]
+                    i += 1
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    last = self.items[-1].state if self.items else None
+                    raise TimeoutError(
+                        f"no matching state within {timeout:g} s; last: "
+                        + ("none" if last is None else f"{last.mode.value} {last.reason!r}")
+                    )
+                self._cv.wait(left)
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self.items)
+
+
+def is_mode(mode: Mode) -> Callable[[StateMsg], bool]:
+    return lambda s: s.mode == mode
+
+
+_MODEL = None
+
+
+def palm_of(state: StateMsg) -> np.ndarray:
+    """Palm centre [m, base frame] from the measured joint angles (the controller's model)."""
+    global _MODEL
+    if _MODEL is None:
+        from control.robot import RobotModel
+
+        _MODEL = RobotModel()
+    _MODEL.update(state.robot.arm.q, np.zeros(7), state.robot.hand)
+    return _MODEL.palm_pose().pos.copy()
+
+
+# ------------------------------------------------------------------ processes
+
+
+def listen_ports(pid: int) -> list[int]:
+    """TCP ports process `pid` listens on (from /proc: its socket inodes)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            link = os.readlink(fd)
+        except OSError:
+            continue
+        if link.startswith("socket:["):
+            inodes.add(link[8:-1])
+    ports = []
+    for table in ("tcp", "tcp6"):
+        try:
+            lines = Path(f"/proc/{pid}/net/{table}").read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            f = line.split()
+            if f[3] == "0A" and f[9] in inodes:  # LISTEN
+                ports.append(int(f[1].rsplit(":", 1)[1], 16))
+    return sorted(set(ports))
+
+
+@contextmanager
+def peer_session(*endpoints: str) -> Iterator[zenoh.Session]:
+    """A Zenoh peer connected straight to the given peers (no router)."""
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps("peer"))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("listen/endpoints", "[]")
+    cfg.insert_json5("connect/endpoints", json.dumps(list(endpoints)))
+    with zenoh.open(cfg) as s:
+        yield s
