@@ -49,7 +49,7 @@ def build_report(results: list[TrialResult], config: dict[str, Any]) -> dict[str
         base = [r for r in results if r.name == name and r.baseline]
         entry = {"name": name, **summarize(mine)}
         if base:
-            entry["baseline"] = summarize(base)
+            entry["baseline"] = {"name": name, **summarize(base)}
         objects.append(entry)
     return {"config": config, "objects": objects, "trials": [r.to_dict() for r in results]}
 

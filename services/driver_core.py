@@ -193,8 +193,14 @@ class DriverCore:
         self.count.ticks += 1
         if self.mode == Mode.ACTIVE:
             self._apply(cmd, now)
+        # lockstep: simulated time moves only with the controller; an IDLE robot
+        # (after a reset, before the goal arms it) waits frozen, so a trial's
+        # outcome does not depend on how long the request took to arrive
+        frozen = (self.config.clock == "lockstep" and self.mode == Mode.IDLE
+                  and hasattr(self.driver, "reset_trial"))  # a real bus never pauses
         try:
-            self.driver.cycle()
+            if not frozen:
+                self.driver.cycle()
         except Exception as exc:
             self.fault(f"cycle failed: {type(exc).__name__}: {exc}")
         try:

@@ -88,7 +88,7 @@ class DriverNodeConfig:
     driver_config: dict[str, Any] = field(default_factory=dict)
     clock: str = "realtime"
     watchdog_ms: float = 10.0
-    lockstep_wait_s: float = 0.5
+    lockstep_wait_s: float = 2.0
     force_limit_n: float = 80.0
     position_tolerance: float = 0.05
     supervised: bool = False

@@ -104,7 +104,7 @@ class SupervisorConfig:
     child_listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
     primitives: str = "control.primitives:PRIMITIVES"
     watchdog_ms: float = 10.0
-    lockstep_wait_s: float = 0.5
+    lockstep_wait_s: float = 2.0
     force_limit_n: float = 80.0
     start_timeout_s: float = 30.0
     max_restarts: int = 5
@@ -166,6 +166,10 @@ class SupervisorConfig:
             robot=self.robot,
             primitives=self.primitives,
             dt=dt,
+            # lockstep ticks as fast as the machine allows, and no faster: on a loaded
+            # machine a tick can take long; a dead driver is still seen at once through
+            # its liveliness token
+            driver_lost_ms=100.0 if self.clock == "realtime" else 2000.0,
             supervised=True,
             nice=self.nice,
             zenoh=self.child_zenoh("controller"),

@@ -24,18 +24,22 @@ import zenoh
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "services"))
 
+import _service_stack  # noqa: E402
 from _service_stack import ROOT, Stack, launch, pid_gone, wait_gone  # noqa: E402
 
 from hal.errors import MessageError  # noqa: E402
 from hal.messages import Mode, StateMsg, decode_state  # noqa: E402
+from services.client import ServiceError  # noqa: E402
 
 __all__ = [
     "ROOT",
     "FIGURES",
+    "Goal",
     "Stack",
     "StateLog",
     "figure",
     "launch",
+    "launch_on",
     "launch_with_env",
     "listen_ports",
     "palm_of",
@@ -43,9 +47,8 @@ __all__ = [
     "wait_gone",
 ]
 
-#: Figures measured by the tests of this run: name -> (value, unit, note).
+#: Figures measured by the tests of this run: name -> (value, how it was measured).
 FIGURES: dict[str, tuple[str, str]] = {}
-FIGURES_FILE = Path(os.environ.get("GRASP_HAL_RELIABILITY_FIGURES", HERE / ".figures.json"))
 
 
 def figure(name: str, value: str, how: str = "") -> None:
@@ -67,6 +70,23 @@ def launch_with_env(tmp_path: Path, env: dict[str, str], *args: str) -> Stack:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def launch_on(tmp_path: Path, port: int, *args: str) -> Stack:
+    """`launch` on a given loopback port (a restart on the same endpoint)."""
+    free_port = _service_stack.free_port
+    _service_stack.free_port = lambda: port
+    try:
+        deadline = time.monotonic() + 10
+        while True:
+            try:
+                return launch(tmp_path, *args)
+            except RuntimeError:  # the old listener may linger a moment
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
+    finally:
+        _service_stack.free_port = free_port
 
 
 # ------------------------------------------------------------------ states
@@ -153,6 +173,29 @@ def palm_of(state: StateMsg) -> np.ndarray:
         _MODEL = RobotModel()
     _MODEL.update(state.robot.arm.q, np.zeros(7), state.robot.hand)
     return _MODEL.palm_pose().pos.copy()
+
+
+# ------------------------------------------------------------------ goals
+
+
+class Goal(threading.Thread):
+    """A primitive run by its own client in the background, as `grasp-hal run` would."""
+
+    def __init__(self, stack, name: str, params: dict) -> None:  # noqa: ANN001
+        super().__init__(daemon=True)
+        self.stack, self.name, self.params = stack, name, params
+        self.reply: dict | None = None
+        self.error: ServiceError | None = None
+        self.ended_at: float | None = None
+        self.start()
+
+    def run(self) -> None:
+        with self.stack.client() as c:
+            try:
+                self.reply = c.run(self.name, params=self.params, timeout=60)
+            except ServiceError as exc:
+                self.error = exc
+            self.ended_at = time.monotonic()
 
 
 # ------------------------------------------------------------------ processes

@@ -1,0 +1,71 @@
+"""`grasp-hal eval` through real service stacks: the JSON has every field, the
+baseline runs on the same seeds, plots are written, and two workers give the
+same results as one."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+FIELDS = ("name", "trials", "successes", "success_rate", "ci95", "failures_by_stage", "max_strain")
+
+
+def _eval(tmp: Path, *args: str) -> dict:
+    out = tmp / "report.json"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run(
+        [sys.executable, "-m", "services.cli", "eval", "--json", str(out), *args],
+        capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "| pipe |" in proc.stdout  # the Markdown table on the terminal
+    return json.loads(out.read_text())
+
+
+def _key(trial: dict) -> tuple:
+    return (trial["name"], trial["index"], trial["baseline"], trial["seed"], trial["success"], trial["stage"],
+            round(trial["sim_s"], 3), [round(x) for x in trial["max_strain"]])
+
+
+@pytest.fixture(scope="module")
+def one_worker(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
+    tmp = tmp_path_factory.mktemp("eval1")
+    return _eval(tmp, "--object", "pipe", "--trials", "2", "--seed", "5", "--baseline",
+                 "--plots", str(tmp / "plots")), tmp / "plots"
+
+
+def test_report_has_every_field_and_the_baseline(one_worker):
+    report, _ = one_worker
+    (obj,) = report["objects"]
+    for k in FIELDS:
+        assert k in obj and k in obj["baseline"], k
+    assert obj["trials"] == 2 and obj["baseline"]["trials"] == 2
+    ours = {t["index"]: t["seed"] for t in report["trials"] if not t["baseline"]}
+    base = {t["index"]: t["seed"] for t in report["trials"] if t["baseline"]}
+    assert ours == base  # same seeds, so the columns compare trial by trial
+    for t in report["trials"]:
+        for k in ("stage", "reason", "max_strain", "max_wrist_force_n", "lift_height_m",
+                  "placement_error_m", "impact_speed_mps"):
+            assert k in t
+        assert 0.01 <= t["perception_error_m"] <= 0.02 + 1e-9
+        assert 5 - 1e-6 <= t["perception_error_deg"] <= 10 + 1e-6
+
+
+def test_plots_are_written(one_worker):
+    _, plots = one_worker
+    for name in ("success.png", "landing.png", "grasping.png"):
+        f = plots / name
+        assert f.is_file() and f.stat().st_size > 5000, name
+
+
+def test_two_workers_give_the_same_results_as_one(one_worker, tmp_path):
+    report, _ = one_worker
+    two = _eval(tmp_path, "--object", "pipe", "--trials", "2", "--seed", "5", "--baseline", "--workers", "2")
+    assert sorted(two["config"]["robots"]) == ["wam0", "wam1"]
+    assert {t["robot"] for t in two["trials"]} == {"wam0", "wam1"}  # the work was shared
+    assert sorted(map(_key, two["trials"])) == sorted(map(_key, report["trials"]))
