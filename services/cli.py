@@ -297,6 +297,17 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return eval_main(args)
 
 
+def cmd_secure_config(args: argparse.Namespace) -> int:
+    from services.secure import write_secure_deployment
+
+    files = write_secure_deployment(args.out, tls=args.tls)
+    _print({k: str(v) for k, v in files.items()})
+    print(f"grasp-hal secure-config: launch with `grasp-hal launch --deploy {files['deploy']}`"
+          f"{' --listen tls/127.0.0.1:7447' if args.tls else ''}; clients use --config "
+          f"{files['operator']} (or observer.json5 to read only)", file=sys.stderr)
+    return EXIT_OK
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     from services.recorder import read
 
@@ -467,6 +478,11 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("eval", help="randomized repeatability trials through the service (Table 1)")
     eval_arguments(p)
     p.set_defaults(fn=cmd_eval)
+
+    p = sub.add_parser("secure-config", help="write a user/password + ACL (+ TLS) deployment")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--tls", action="store_true", help="also make a CA and a router certificate (openssl)")
+    p.set_defaults(fn=cmd_secure_config)
 
     p = sub.add_parser("replay", help="print (or plot) an MCAP recording")
     p.add_argument("file")

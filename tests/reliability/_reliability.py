@@ -15,7 +15,6 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +26,6 @@ sys.path.insert(0, str(HERE.parent / "services"))
 import _service_stack  # noqa: E402
 from _service_stack import ROOT, Stack, launch, pid_gone, wait_gone  # noqa: E402
 
-from hal.errors import MessageError  # noqa: E402
 from hal.messages import Mode, StateMsg, decode_state  # noqa: E402
 from services.client import ServiceError  # noqa: E402
 
@@ -44,6 +42,7 @@ __all__ = [
     "listen_ports",
     "palm_of",
     "pid_gone",
+    "run_rearmed",
     "wait_gone",
 ]
 
@@ -92,14 +91,26 @@ def launch_on(tmp_path: Path, port: int, *args: str) -> Stack:
 # ------------------------------------------------------------------ states
 
 
-@dataclass(frozen=True)
 class Seen:
-    at: float  # time.monotonic() of arrival in this process
-    state: StateMsg
+    """One state message and its arrival time; decoded when first looked at."""
+
+    __slots__ = ("at", "_raw", "_state")
+
+    def __init__(self, at: float, raw: bytes) -> None:
+        self.at = at  # time.monotonic() of arrival in this process
+        self._raw = raw
+        self._state: StateMsg | None = None
+
+    @property
+    def state(self) -> StateMsg:
+        if self._state is None:
+            self._state = decode_state(self._raw)
+        return self._state
 
 
 class StateLog:
-    """Every state message of a session, with its arrival time."""
+    """Every state message of a session, with its arrival time (the callback
+    only stores the bytes: a test process must not load the machine)."""
 
     def __init__(self, session: zenoh.Session, key: str = "grasp/wam0/state") -> None:
         self._lock = threading.Lock()
@@ -108,13 +119,9 @@ class StateLog:
         self._sub = session.declare_subscriber(key, self._on)
 
     def _on(self, sample: zenoh.Sample) -> None:
-        t = time.monotonic()
-        try:
-            s = decode_state(sample.payload.to_bytes())
-        except MessageError:
-            return
+        item = Seen(time.monotonic(), sample.payload.to_bytes())
         with self._cv:
-            self.items.append(Seen(t, s))
+            self.items.append(item)
             self._cv.notify_all()
 
     def close(self) -> None:
@@ -136,21 +143,24 @@ class StateLog:
     ) -> tuple[int, Seen]:
         """(index, item) of the first state from index `start` on matching `pred`."""
         deadline = time.monotonic() + timeout
-        with self._cv:
-            i = start
-            while True:
-                while i < len(self.items):
-                    if pred(self.items[i].state):
-                        return i, self.items[i]
-                    i += 1
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    last = self.items[-1].state if self.items else None
-                    raise TimeoutError(
-                        f"no matching state within {timeout:g} s; last: "
-                        + ("none" if last is None else f"{last.mode.value} {last.reason!r}")
-                    )
-                self._cv.wait(left)
+        i = start
+        while True:
+            with self._cv:
+                items = self.items[i:]
+            for item in items:
+                if pred(item.state):
+                    return i, item
+                i += 1
+            left = deadline - time.monotonic()
+            if left <= 0:
+                last = self.latest()
+                raise TimeoutError(
+                    f"no matching state within {timeout:g} s; last: "
+                    + ("none" if last is None else f"{last.state.mode.value} {last.state.reason!r}")
+                )
+            with self._cv:
+                if len(self.items) <= i:
+                    self._cv.wait(min(left, 0.05))
 
     def __len__(self) -> int:
         with self._lock:
@@ -196,6 +206,32 @@ class Goal(threading.Thread):
             except ServiceError as exc:
                 self.error = exc
             self.ended_at = time.monotonic()
+
+
+def run_rearmed(c, name: str, params: dict, attempts: int = 4, timeout: float = 60) -> dict:  # noqa: ANN001
+    """Arm, then run a primitive; on a realtime stack of a loaded machine the
+    driver may hold the arm before or during it (the watchdog after a late
+    tick, or a joint too fast when late commands shake the wrist: safe, but
+    not what is being tested): re-arm and try again. `RETRIES` counts them."""
+    reply: dict = {}
+    for _ in range(attempts):
+        try:
+            c.arm()
+            reply = c.run(name, params=params, timeout=timeout)
+        except ServiceError as exc:
+            if exc.code != "not_ready" or "HOLD" not in exc.message:
+                raise
+            reply = exc.body
+        else:
+            if reply.get("success") or "driver entered HOLD" not in str(reply.get("reason")):
+                return reply
+        RETRIES.append(str(reply.get("reason") or reply.get("message")))
+        time.sleep(0.1)
+    return reply
+
+
+#: Why `run_rearmed` had to try again (reported in the figures).
+RETRIES: list[str] = []
 
 
 # ------------------------------------------------------------------ processes

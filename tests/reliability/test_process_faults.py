@@ -23,6 +23,7 @@ from _reliability import (
     listen_ports,
     palm_of,
     peer_session,
+    run_rearmed,
     wait_gone,
 )
 
@@ -132,11 +133,7 @@ def _kill_controller_mid_move(stack, clock: str, speed: float = MOVE_SPEED, atte
             time.sleep(0.05)
         assert log.latest().state.mode == Mode.HOLD
         stack.ready["pids"]["controller"] = new["pid"]  # so teardown checks the new one
-        for _ in range(3):  # realtime on a loaded machine may hold again: re-arm
-            c.arm()
-            reply = c.run("hand", params={"inner": [1.0, 1.0, 1.0]}, timeout=60)
-            if reply["success"] or "watchdog" not in reply["reason"] or clock != "realtime":
-                break
+        reply = run_rearmed(c, "hand", {"inner": [1.0, 1.0, 1.0]})
         assert reply["success"] is True, reply
     finally:
         log.close()
