@@ -36,6 +36,7 @@ import zenoh
 
 from hal.driver import Driver, create_driver
 from hal.errors import ConfigurationError, MessageError
+from hal.hand import N_FINGERS
 from hal.messages import MAX_MESSAGE_BYTES, CommandMsg, Mode, decode_command, encode_state
 from services.configs import ConfigError, from_dict, load_json_arg, renice
 from services.driver_core import CLOCKS, CoreConfig, DriverCore
@@ -62,6 +63,8 @@ EXIT_CONFIG = 2
 EXIT_DRIVER = 3
 #: Commands kept for the loop to decode between two ticks (normally one).
 MAX_PENDING = 32
+#: sim/fault faults whose value is a finger index.
+FINGER_FAULTS = ("strain_saturated", "finger_stuck")
 
 
 @dataclass(frozen=True)
@@ -410,6 +413,16 @@ class DriverNode:
             raise RequestError(
                 "bad_request", "sim/fault.value: expected true, a finger index or null"
             )
+        # a finger index out of range would fault the sim at its next cycle, and a
+        # flag fault set with 0 would still be on: refuse both here
+        if value is not None and name in FINGER_FAULTS:
+            if isinstance(value, bool) or not 0 <= value < N_FINGERS:
+                raise RequestError(
+                    "bad_request",
+                    f"sim/fault.value: {name} takes a finger index 0..{N_FINGERS - 1}, got {value!r}",
+                )
+        elif value is not None and value is not True:
+            raise RequestError("bad_request", f"sim/fault.value: {name} takes true or null")
         try:
             fn(name, value)
         except ValueError as exc:

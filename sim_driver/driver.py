@@ -381,15 +381,22 @@ class SimDriver(Driver):
         if spec is None:
             raise ValueError("object: none given and none in the scene")
         rng = np.random.default_rng(seed)
+        (x0, x1), (y0, y1) = region
+        x, y = position if position is not None else (rng.uniform(x0, x1), rng.uniform(y0, y1))
+        th = yaw if yaw is not None else rng.uniform(-math.pi / 2, math.pi / 2)
+        cx, cy, _ = self.table.center
+        hx, hy = self.table.half_size
+        if not (all(math.isfinite(v) for v in (x, y)) and abs(x - cx) < hx - 0.05 and abs(y - cy) < hy - 0.05):
+            raise ValueError(f"position: {[x, y]} is not on the table (x {cx - hx + 0.05:.2f}..{cx + hx - 0.05:.2f},"
+                             f" y {cy - hy + 0.05:.2f}..{cy + hy - 0.05:.2f} m, world frame)")
+        if not math.isfinite(th) or abs(th) > 2 * math.pi:
+            raise ValueError(f"yaw: {th!r} must be a finite angle within +-2 pi rad")
         if spec != self.object_spec:
             self.object_spec = spec
             self._build()
         self.rng = np.random.default_rng(seed + 1_000_003)
         self._reset_robot()
         self.ft.offset = np.zeros(6)
-        (x0, x1), (y0, y1) = region
-        x, y = position if position is not None else (rng.uniform(x0, x1), rng.uniform(y0, y1))
-        th = yaw if yaw is not None else rng.uniform(-math.pi / 2, math.pi / 2)
         quat = np.array([math.cos(th / 2), 0.0, 0.0, math.sin(th / 2)])
         tilt = self.table.rotation()
         tq = np.zeros(4)
