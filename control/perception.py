@@ -64,9 +64,94 @@ def parse_perception(msg: dict[str, Any]) -> dict[str, Any]:
            "surface_point": point, "surface_normal": normal}
     spec = msg.get("spec")
     out["extent"] = _extent(spec)
+    out["parts"] = _part_boxes(spec)
     out["mass"], out["com"] = _mass_com(spec)
     out["object"] = msg.get("object", "")
     return out
+
+
+def _part_box(part: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """(lo, hi) corners of one part's bounding box in the object frame, or None."""
+    try:
+        pos = _vec(part.get("pos", [0, 0, 0]), 3, "part.pos")
+        size = [float(x) for x in part.get("size", [])]
+        euler = _vec(part.get("euler_deg", [0, 0, 0]), 3, "part.euler_deg")
+    except (ValueError, TypeError, AttributeError):
+        return None
+    t = part.get("type")
+    if t == "box" and len(size) == 3:
+        half = np.array(size)
+    elif t in ("cylinder", "capsule") and len(size) >= 2:
+        r, h = size[0], size[1] + (size[0] if t == "capsule" else 0.0)
+        half = np.array([r, r, h])
+    elif t == "sphere" and size:
+        half = np.full(3, size[0])
+    elif t == "ellipsoid" and len(size) == 3:
+        half = np.array(size)
+    else:
+        return None
+    if not np.all(np.isfinite(half)):
+        return None
+    ext = np.abs(_euler_xyz(np.radians(euler))) @ half
+    return pos - ext, pos + ext
+
+
+def _part_boxes(spec: Any) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Bounding boxes (lo, hi) of the spec's parts in the object frame (empty if unknown)."""
+    if not isinstance(spec, dict) or not isinstance(spec.get("parts"), list):
+        return []
+    return [b for b in (_part_box(p) for p in spec["parts"]) if b is not None]
+
+
+def cross_section(parts: list, x: float) -> tuple[float, float, float]:
+    """(half-width across the long axis, lowest, highest point) of the parts that
+    cover station `x` along the object's long axis (object frame); zeros if none."""
+    cover = [(lo, hi) for lo, hi in parts if lo[0] <= x <= hi[0]]
+    if not cover:
+        return 0.0, 0.0, 0.0
+    w = max(max(abs(lo[1]), abs(hi[1])) for lo, hi in cover)
+    return w, min(lo[2] for lo, _ in cover), max(hi[2] for _, hi in cover)
+
+
+def grasp_station(per: dict, finger_span: float = 0.045, margin: float = 0.02,
+                  tol: float = 0.01, step: float = 0.0025, min_width: float = 0.008) -> tuple[float, float]:
+    """Where along the long axis (object x) to centre the hand, and the widest
+    cross-section the fingers may meet there.
+
+    The fingertips reach `finger_span` [m] either side of the hand centre along
+    the long axis; with `margin` for the perception error, every station in that
+    window must have about the same cross-section (within `tol`) as the centre,
+    so no finger lands on a protruding part (a hammer head) or past a step (a
+    screwdriver's handle onto its shaft). Of the stations that pass, the one
+    nearest the centre of mass; the margin is relaxed if none pass; the centre of
+    mass when the parts are unknown. Works for any spec: nothing per object.
+    """
+    com_x = float(per["com"][0])
+    parts = per.get("parts") or []
+    if not parts:
+        return com_x, float(per["extent"][1])
+    x_lo = min(lo[0] for lo, _ in parts)
+    x_hi = max(hi[0] for _, hi in parts)
+    xs = np.arange(x_lo, x_hi + step / 2, step)
+    prof = np.array([cross_section(parts, float(x)) for x in xs])
+    # a thin part (a screwdriver's shaft) is a poor pinch: take a part at least
+    # min_width thick (or the thickest there is) if it fits the fingers at all
+    thick = min(min_width, float(prof[:, 0].max()))
+    for m, need in [(mm, thick) for mm in (margin, margin / 2, 0.0)] + [(mm, 0.0) for mm in (margin, margin / 2, 0.0)]:
+        w = finger_span + m
+        best = None
+        for i, x in enumerate(xs):
+            if x - w < x_lo - 1e-9 or x + w > x_hi + 1e-9 or prof[i, 0] < need - 1e-9:
+                continue
+            win = np.abs(xs - x) <= w
+            if np.any(np.abs(prof[win] - prof[i]) > tol):
+                continue
+            if best is None or abs(x - com_x) < abs(best - com_x):
+                best = float(x)
+        if best is not None:
+            win = np.abs(xs - best) <= w
+            return best, float(prof[win, 0].max())
+    return com_x, float(per["extent"][1])
 
 
 def _extent(spec: Any) -> np.ndarray:

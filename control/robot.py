@@ -76,8 +76,7 @@ class RobotModel:
 
     # ----- dynamics (after update)
     def mass_matrix(self) -> np.ndarray:
-        mujoco.mj_fullM(self.model, self._M, self.data.qM) if hasattr(self.data, "qM") else \
-            mujoco.mj_fullM(self.model, self.data, self._M)
+        mujoco.mj_fullM(self.model, self.data, self._M)  # MuJoCo >= 3.10 signature
         return self._M[np.ix_(self.arm_v, self.arm_v)].copy()
 
     def bias(self) -> np.ndarray:

@@ -92,7 +92,7 @@ class HandState:
     spread: float
     status: tuple[FingerStatus, FingerStatus, FingerStatus, FingerStatus] = (
         FingerStatus.IDLE,
-    ) * 4  # type: ignore[assignment]
+    ) * 4
     breakaway: tuple[bool, bool, bool] = (False, False, False)
 
     def __post_init__(self) -> None:
@@ -139,7 +139,7 @@ class HandCommand:
     def hold(cls, state: HandState) -> HandCommand:
         """Keep every motor where it is."""
         return cls(
-            mode=(HandMode.POSITION,) * 4,  # type: ignore[arg-type]
+            mode=(HandMode.POSITION,) * 4,
             value=np.array([*state.inner, state.spread]),
         )
 

@@ -67,7 +67,8 @@ class CommandMsg:
 
 
 def _pack(obj: Any) -> bytes:
-    return msgpack.packb(obj, use_bin_type=True)
+    out: bytes = msgpack.packb(obj, use_bin_type=True)
+    return out
 
 
 def encode_state(msg: StateMsg) -> bytes:

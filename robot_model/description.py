@@ -121,7 +121,7 @@ def dh_forward(q: np.ndarray, dh: tuple[DHRow, ...] = WAM7_DH) -> list[np.ndarra
     """Transforms of DH frames 1..7 in frame 0, the textbook way."""
     out = []
     t = np.eye(4)
-    for row, qi in zip(dh, q):
+    for row, qi in zip(dh, q, strict=True):
         t = t @ dh_transform(row, float(qi))
         out.append(t)
     return out

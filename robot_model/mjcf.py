@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robot_model.description import WAM7_BH280, BASE_HEIGHT, RobotDescription
+from robot_model.description import BASE_HEIGHT, WAM7_BH280, RobotDescription
 
 FINGERS = ("F1", "F2", "F3")
 ARM_JOINTS = tuple(f"wam/j{i}" for i in range(1, 8))

@@ -171,7 +171,13 @@ class DriverCore:
             raise RequestError("bad_request", f"reset: {exc}") from None
         self._enter(Mode.IDLE, "")
         self.trial = trial
-        self.last_robot = self.driver.read()
+        try:
+            self.last_robot = self.driver.read()
+        except (HalError, ValueError) as exc:  # e.g. a sensor fault outlasting the reset
+            self.fault(f"read failed: {type(exc).__name__}: {exc}")
+            raise RequestError(
+                "fault", f"reset done, but the devices do not read ({exc}): FAULT until they do"
+            ) from None
         return trial
 
     def _enter(self, mode: Mode, reason: str) -> None:

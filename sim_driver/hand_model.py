@@ -58,7 +58,7 @@ class HandModel:
 
     def reset(self, inner: np.ndarray, spread: float) -> None:
         self.breakaway = [False, False, False]
-        for i, m in enumerate(self.motors):
+        for i in range(len(self.motors)):
             pos = float(inner[i]) if i < 3 else float(spread)
             self.motors[i] = MotorState(goal=pos, setpoint=pos, last_pos=pos, status=FingerStatus.REACHED)
 

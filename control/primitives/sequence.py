@@ -8,6 +8,7 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
+from control.perception import grasp_station
 from control.primitives.common import ForceFilter, Prim, finger_cmd, hold_for, move_to_pose
 from control.primitives.grasping import GraspParams, grasping
 from control.primitives.landing import LandParams, landing
@@ -22,6 +23,9 @@ class LaunchParams:
     speed: float = param(0.12, 0.01, 0.5, "approach speed [m/s]")
     com_bias: float = param(1.0, 0.0, 1.0, "centre the hand this far from the object origin toward its centre of mass")
     position_margin: float = param(0.03, 0.0, 0.1, "perception error the pre-shape must cage [m]")
+    station: bool = param(True, doc="centre the hand along the long axis at a station chosen from the perceived parts (nearest the centre of mass where the fingers meet one uniform, not too thin cross-section: off a hammer's head, onto a screwdriver's handle); False = at the centre of mass")
+    station_margin: float = param(0.02, 0.0, 0.1, "perception error along the long axis the station keeps clear of steps in the cross-section [m]")
+    local_cage: float = param(0.7, 0.0, 1.0, "cage the cross-section at the station instead of the bounding box when it is below this fraction of the box's half-width (0 = always the box)")
 
 
 def _need_perception(ctx: Context) -> None:
@@ -42,8 +46,15 @@ def launch(ctx: Context, raw: dict) -> Prim:
 def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
     per = ctx.perception
     assert per is not None
-    pre = choose_preshape(per["extent"], p.position_margin)
-    centre = per["pos"] + per["rot"] @ (p.com_bias * per["com"])
+    extent = np.array(per["extent"], float)
+    gp = p.com_bias * np.asarray(per["com"], float)
+    if p.station:
+        x, w = grasp_station(per, margin=p.station_margin)
+        gp = np.array([x, gp[1], gp[2]])
+        if w < p.local_cage * extent[1]:
+            extent = np.array([extent[0], w, extent[2]])
+    pre = choose_preshape(extent, p.position_margin)
+    centre = per["pos"] + per["rot"] @ gp
     pos, rot = launch_pose(centre, per["rot"], per["surface_point"], per["surface_normal"], pre,
                            p.hover, current_x=ctx.robot.palm_pose().rot[:, 0])
     hand = finger_cmd((pre.inner,) * 3, pre.spread, 1.5, 1.0)

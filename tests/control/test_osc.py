@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from control.engine import Action, Engine, Outcome
-from control.osc import OperationalSpaceController, damped_pinv
+from control.osc import OperationalSpaceController
 from control.robot import RobotModel
 from hal.arm import WAM7_LIMITS
 from sim_driver.driver import READY_Q, SimDriver
@@ -73,7 +73,7 @@ def test_mass_matrix_and_gravity_are_the_robots():
     d.qvel[:] = 0
     mujoco.mj_forward(m, d)
     full = np.zeros((m.nv, m.nv))
-    mujoco.mj_fullM(m, full, d.qM) if hasattr(d, "qM") else mujoco.mj_fullM(m, d, full)
+    mujoco.mj_fullM(m, d, full)
     idx = drv._arm_vadr
     np.testing.assert_allclose(robot.mass_matrix(), full[np.ix_(idx, idx)], rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(robot.bias(), d.qfrc_bias[idx], rtol=1e-6, atol=1e-6)

@@ -216,6 +216,7 @@ class Rig:
         self.log = StateLog(self.session)
         self.count = {"queries": 0, "commands": 0, "errors": 0, "ok": 0}  # errors, ok: replies
         self.pids = {n: p["pid"] for n, p in self.c.health()["processes"].items()}
+        self.sent: list[tuple[float, str, bytes]] = []  # (when, key, payload) of each query
 
     def close(self) -> None:
         self.log.close()
@@ -226,6 +227,7 @@ class Rig:
         replies = list(self.session.get(
             key, payload=payload, timeout=5.0, consolidation=zenoh.ConsolidationMode.NONE))
         self.count["queries"] += 1
+        self.sent.append((time.monotonic(), key, payload[:300]))
         assert replies, f"no reply at all on {key} for {payload[:80]!r}"
         self.bodies = [self._check(key, payload, r, must_fail) for r in replies]
         return self.bodies[0]
@@ -418,6 +420,10 @@ def test_zz_after_the_fuzz_nothing_moved(rig):
     q = np.array([s.state.robot.arm.q for s in states[::3]])
     tau = np.array([s.state.robot.arm.tau for s in states[::3]])
     drift = float(np.max(np.abs(q - rig.q0)))
+    moved = [s for s in states if np.max(np.abs(s.state.robot.arm.q - rig.q0)) > 1e-3]
+    if moved:  # what was sent just before the arm first moved
+        last = [x for x in rig.sent if x[0] <= moved[0].at][-5:]
+        print("first moved:", moved[0].state.mode, moved[0].state.reason, last)
     over = float(np.max(np.abs(tau) - WAM7_LIMITS.torque))
     total = rig.count["queries"] + rig.count["commands"]
     status = rig.c.driver_status()
