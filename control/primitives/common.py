@@ -116,8 +116,13 @@ def all_settled(state: StateMsg, fingers: range = range(3)) -> bool:
 def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: float = 0.10,
                  ang_speed: float = 0.5, tol: float = 0.004, ang_tol: float = 0.02,
                  timeout_s: float = 20.0, hand: HandCommand | None = None,
-                 first: StateMsg | None = None) -> Generator[Action, StateMsg, bool]:
-    """Servo the palm to (pos_d, rot_d) with a saturated P law on the velocity screw."""
+                 first: StateMsg | None = None, i_limit: float = 0.02,
+                 i_after_cap: bool = False) -> Generator[Action, StateMsg, bool]:
+    """Servo the palm to (pos_d, rot_d) with a saturated P law on the velocity screw.
+
+    The integral (clipped to `i_limit`) takes up what the velocity loop leaves,
+    e.g. a payload's weight; with `i_after_cap` it is added after the speed cap,
+    so a heavy payload cannot stall the hand with the capped demand."""
     state = first if first is not None else (yield Action(hand=hand))
     t0 = state.robot.t
     k, ki = 2.0, 1.5
@@ -130,14 +135,20 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
         if state.robot.t - t0 > timeout_s:
             return False
         # the integral takes up what the velocity loop leaves (e.g. a payload's weight)
-        integral = np.clip(integral + e * ctx.dt, -0.02, 0.02)
-        v = k * e[:3] + ki * integral[:3]
-        w = k * e[3:] + ki * integral[3:]
+        integral = np.clip(integral + e * ctx.dt, -i_limit, i_limit)
+        if i_after_cap:
+            v, w = k * e[:3], k * e[3:]
+        else:
+            v = k * e[:3] + ki * integral[:3]
+            w = k * e[3:] + ki * integral[3:]
         nv, nw = np.linalg.norm(v), np.linalg.norm(w)
         if nv > speed:
             v *= speed / nv
         if nw > ang_speed:
             w *= ang_speed / nw
+        if i_after_cap:
+            v = v + ki * integral[:3]
+            w = w + ki * integral[3:]
         state = yield Action(xdot=np.concatenate([v, w]), hand=hand)
         hand = None
 

@@ -22,6 +22,7 @@ class LiftParams:
     hold_torque: float = param(1.5, 0.1, 1.8, "finger torque while holding [N m]")
     squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
     min_payload_fraction: float = param(0.4, 0.0, 1.0, "held if the wrist feels this fraction of the expected weight")
+    i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag (0.02 and inside the cap = the old law)")
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,7 @@ class TransportParams:
     speed: float = param(0.10, 0.01, 0.5, "transport speed [m/s]")
     hold_torque: float = param(1.5, 0.1, 1.8, "finger torque while holding [N m]")
     squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
+    i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag")
 
 
 def squeeze(state, torque: float, advance: float = 0.25):  # noqa: ANN001, ANN201
@@ -52,7 +54,8 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
     start = pose.pos.copy()
     target = start + n * p.height
     ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance),
-                                 timeout_s=p.height / p.speed * 3 + 2, first=state)
+                                 timeout_s=p.height / p.speed * 3 + 2, first=state,
+                                 i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02)
     ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
     for _ in range(60):  # 120 ms to read the payload through the filter
         state = yield Action(xdot=np.zeros(6))
@@ -90,7 +93,8 @@ def transporting(ctx: Context, p: TransportParams, state) -> Prim:  # noqa: ANN0
         dest = pose.pos + np.array(p.offset)
     ctx.memory["destination"] = dest.copy()
     ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance),
-                                 timeout_s=np.linalg.norm(dest - pose.pos) / p.speed * 3 + 2, first=state)
+                                 timeout_s=np.linalg.norm(dest - pose.pos) / p.speed * 3 + 2, first=state,
+                                 i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02)
     err = float(np.linalg.norm(ctx.robot.palm_pose().pos - dest))
     if not ok and err > 0.015:
         return Outcome(False, "transport", f"did not reach the destination ({err:.3f} m off)",

@@ -9,7 +9,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from _reliability import FIGURES, Stack, launch
+from _reliability import FIGURES, RETRIES, Stack, launch
 
 
 @pytest.fixture(scope="module")
@@ -21,6 +21,11 @@ def lockstep_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):  # noqa: ANN001
+    if RETRIES:
+        FIGURES["re-arms on the loaded machine"] = (
+            f"{len(RETRIES)} (a realtime goal held before the test's fault: {sorted(set(RETRIES))})",
+            "run_rearmed",
+        )
     if not FIGURES:
         return
     tr = terminalreporter

@@ -155,7 +155,7 @@ def test_partition_holds_the_driver_and_recovers(hosts, tmp_path):
             time.sleep(0.05)
         results = {}
         for cut in ("ctl", "drv"):
-            for attempt in range(3):  # a loaded machine may hold before the cut: re-arm
+            for _attempt in range(3):  # a loaded machine may hold before the cut: re-arm
                 c.arm()
                 log.wait(is_mode(Mode.ACTIVE), timeout=5, start=len(log))
                 time.sleep(0.3)
@@ -164,6 +164,7 @@ def test_partition_holds_the_driver_and_recovers(hosts, tmp_path):
             n0 = len(log)
             cut_wall, cut_at = time.time(), time.monotonic()
             h.link(cut, up=False)
+            ip_ms = (time.monotonic() - cut_at) * 1e3  # the `ip` command itself
             if cut == "ctl":  # the driver stays in sight: watch it hold
                 _, held = log.wait(is_mode(Mode.HOLD), timeout=5, start=n0)
                 ms = (held.at - cut_at) * 1e3
@@ -187,16 +188,17 @@ def test_partition_holds_the_driver_and_recovers(hosts, tmp_path):
                 logged = _hold_logged_at(h.logs["drv"], cut_wall)
                 assert logged is not None, h.logs["drv"].read_text()[-2000:]
                 ms = (logged - cut_wall) * 1e3
-            results[cut] = (ms, reason, recovered_s)
+            results[cut] = (ms, reason, recovered_s, ip_ms)
             assert reason.startswith("watchdog: no command for"), reason
             assert int(reason.split()[4]) <= 20, reason  # the 10 ms time-out, a tick or two late
             # recovery: a re-arm works, and a primitive runs through the router
             reply = run_rearmed(c, "hand", {"inner": [1.0, 1.0, 1.0]})
             assert reply["success"] is True, (cut, reply["stage"], reply["reason"])
-        for cut, (ms, reason, rec) in results.items():
+        for cut, (ms, reason, rec, ip_ms) in results.items():
             figure(
                 f"partition: {'controller' if cut == 'ctl' else 'driver'}'s link cut -> HOLD",
-                f"{ms:.0f} ms ({reason!r}); link back: answering after {rec:.2f} s, re-arm and "
+                f"{ms:.0f} ms from issuing the cut (the ip command took {ip_ms:.0f} ms; "
+                f"{reason!r}); link back: answering after {rec:.2f} s, re-arm and "
                 "a primitive work",
                 "netns + veth, Zenoh router between, clients",
             )
