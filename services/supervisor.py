@@ -396,6 +396,12 @@ class Supervisor:
         if child.name == "controller":
             self._hold_driver("controller exited")
             self._restart(child)
+        elif child.name == "driver":
+            if code == EXIT_DRIVER:  # could not configure (no bus): restarting would not help
+                child.gave_up = True
+                log.error("driver cannot configure its hardware: not restarting it")
+            else:  # a fresh driver comes up IDLE: nothing moves until a re-arm
+                self._restart(child)
 
     def _restart(self, child: Child) -> None:
         now = time.monotonic()

@@ -59,5 +59,9 @@ def hand(ctx: Context, raw: dict) -> Prim:
                            {"inner": state.robot.hand.inner.tolist()})
         state = yield Action(xdot=np.zeros(6))
     h = state.robot.hand
-    return Outcome(True, "hand", "", {"inner": h.inner.tolist(), "spread": h.spread,
-                                      "status": [s.name.lower() for s in h.status]})
+    metrics = {"inner": h.inner.tolist(), "spread": h.spread, "status": [s.name.lower() for s in h.status]}
+    short = [f"F{i + 1}" for i in range(3) if abs(h.inner[i] - p.inner[i]) > 0.05]
+    if short:  # stalled before its goal: jammed, or blocked by something
+        return Outcome(False, "hand", f"{', '.join(short)} stopped short of the goal "
+                       f"({', '.join(f'{h.inner[i]:.2f}' for i in range(3))} rad)", metrics)
+    return Outcome(True, "hand", "", metrics)

@@ -184,10 +184,7 @@ def test_driver_killed_error_reply_within_200_ms_and_restart(tmp_path):
             time.sleep(0.1)
         else:
             figure("driver restarted by the supervisor", f"no ({d})")
-            pytest.xfail(
-                "the supervisor does not restart a lost driver (services/supervisor.py: "
-                "'reported, not restarted'); the issue asks for a restart into IDLE"
-            )
+            pytest.fail(f"the supervisor did not restart the lost driver: {d}")
         stack.ready["pids"]["driver"] = d["pid"]
         first = c.wait_state(lambda s: True, timeout=10)
         assert first.mode == Mode.IDLE, first

@@ -108,6 +108,7 @@ def test_a_stuck_finger_ends_the_hand_primitive_naming_it(rig):
         f"success {reply['success']}, status {m.get('status')}, inner {np.round(m['inner'], 2)}",
     )
     # the hand reports the finger STALLED short of its goal; the others reach it
+    assert reply["success"] is False and "F1" in reply["reason"], reply["reason"]
     assert m["status"][0] == "stalled" and m["inner"][0] < 1.5, m
     assert all(abs(x - 2.0) < 0.05 for x in m["inner"][1:]), m
     assert moved < STILL_M, moved
