@@ -113,16 +113,18 @@ def cross_section(parts: list, x: float) -> tuple[float, float, float]:
     return w, min(lo[2] for lo, _ in cover), max(hi[2] for _, hi in cover)
 
 
-def grasp_station(per: dict, finger_span: float = 0.045, margin: float = 0.02,
-                  tol: float = 0.01, step: float = 0.0025, min_width: float = 0.008) -> tuple[float, float]:
+def grasp_station(per: dict, finger_span: float = 0.045, margin: float = 0.01,
+                  tol: float = 0.01, step: float = 0.0025, min_width: float = 0.0) -> tuple[float, float]:
     """Where along the long axis (object x) to centre the hand, and the widest
     cross-section the fingers may meet there.
 
     The fingertips reach `finger_span` [m] either side of the hand centre along
     the long axis; with `margin` for the perception error, every station in that
-    window must have about the same cross-section (within `tol`) as the centre,
-    so no finger lands on a protruding part (a hammer head) or past a step (a
-    screwdriver's handle onto its shaft). Of the stations that pass, the one
+    window must be no wider (within `tol`) than the centre, so no finger lands
+    on a protruding part (a hammer head); a narrower part (a screwdriver's shaft)
+    is allowed, as the pivot torque of a grasp far from the centre of mass costs
+    more. With `min_width` > 0, parts thinner than it are avoided when possible.
+    Of the stations that pass, the one
     nearest the centre of mass; the margin is relaxed if none pass; the centre of
     mass when the parts are unknown. Works for any spec: nothing per object.
     """
@@ -136,7 +138,7 @@ def grasp_station(per: dict, finger_span: float = 0.045, margin: float = 0.02,
     prof = np.array([cross_section(parts, float(x)) for x in xs])
     # a thin part (a screwdriver's shaft) is a poor pinch: take a part at least
     # min_width thick (or the thickest there is) if it fits the fingers at all
-    thick = min(min_width, float(prof[:, 0].max()))
+    thick = min(min_width, float(prof[:, 0].max())) if min_width > 0 else 0.0
     for m, need in [(mm, thick) for mm in (margin, margin / 2, 0.0)] + [(mm, 0.0) for mm in (margin, margin / 2, 0.0)]:
         w = finger_span + m
         best = None
@@ -144,11 +146,14 @@ def grasp_station(per: dict, finger_span: float = 0.045, margin: float = 0.02,
             if x - w < x_lo - 1e-9 or x + w > x_hi + 1e-9 or prof[i, 0] < need - 1e-9:
                 continue
             win = np.abs(xs - x) <= w
-            if np.any(np.abs(prof[win] - prof[i]) > tol):
+            sticks_out = (prof[win] - prof[i]) * np.array([1.0, -1.0, 1.0])  # wider, lower, higher
+            if np.any(sticks_out > tol):  # a protruding part in the fingers' way
                 continue
             if best is None or abs(x - com_x) < abs(best - com_x):
                 best = float(x)
         if best is not None:
+            if abs(best - com_x) < step:
+                best = com_x
             win = np.abs(xs - best) <= w
             return best, float(prof[win, 0].max())
     return com_x, float(per["extent"][1])

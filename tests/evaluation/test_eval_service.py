@@ -56,6 +56,15 @@ def test_report_has_every_field_and_the_baseline(one_worker):
         assert 5 - 1e-6 <= t["perception_error_deg"] <= 10 + 1e-6
 
 
+def test_release_is_gentle(one_worker):
+    """Issue 4: the compliant release puts the object down below 0.1 m/s."""
+    report, _ = one_worker
+    placed = [t for t in report["trials"] if t["success"] and not t["baseline"]]
+    assert placed, "no trial succeeded: nothing to measure"
+    for t in placed:
+        assert t["impact_speed_mps"] is not None and t["impact_speed_mps"] < 0.1, t
+
+
 def test_plots_are_written(one_worker):
     _, plots = one_worker
     for name in ("success.png", "landing.png", "grasping.png"):
