@@ -30,6 +30,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", help="write the report here")
     p.add_argument("--plots", help="write PNG plots into this folder")
     p.add_argument("--timeout", type=float, default=240.0, help="per-trial timeout [s]")
+    p.add_argument("--video-trial", type=int, metavar="N",
+                   help="render the N-th trial (0-based, in plan order) to trialN.mp4 in --plots (or here)")
     p.add_argument("--sweep", action="store_true",
                    help="success against perception error 0..3 cm / 0..15 deg (with the baseline)")
     p.add_argument("--sweep-levels", default="0,0.5,1,1.5,2,2.5,3",
@@ -91,6 +93,14 @@ def main(args: argparse.Namespace) -> int:
                 specs.append(dataclasses.replace(sp, name=f"{sp.name}@{lv:g}cm"))
     else:
         specs = plan(objects, args.trials, args.seed, err, args.baseline)
+    if args.video_trial is not None:
+        if not 0 <= args.video_trial < len(specs):
+            print(f"eval: --video-trial: {args.video_trial} outside 0..{len(specs) - 1}", file=sys.stderr)
+            return 2
+        folder = Path(args.plots or ".")
+        folder.mkdir(parents=True, exist_ok=True)
+        path = str((folder / f"trial{args.video_trial}.mp4").resolve())
+        specs[args.video_trial] = dataclasses.replace(specs[args.video_trial], video=path)
     config = {"objects": [n for n, _ in objects], "trials": args.trials, "seed": args.seed,
               "perception_error": err, "baseline": args.baseline, "workers": args.workers}
 

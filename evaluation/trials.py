@@ -25,6 +25,7 @@ class TrialSpec:
     seed: int
     perception_error: dict[str, Any]
     baseline: bool = False
+    video: str | None = None  # render this trial offscreen into this file
 
 
 @dataclass
@@ -73,10 +74,15 @@ def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0) 
     err_m = float(np.linalg.norm(np.array(trial["perceived"]["pos"]) - start))
     err_deg = _angle_deg(trial["perceived"]["quat"], trial["true"]["quat"])
     primitive = "baseline_pick_and_place" if spec.baseline else "pick_and_place"
+    if spec.video:
+        client.query(client.keys.sim_video, {"path": spec.video}, timeout=10.0)
     try:
         reply = client.run(primitive, {}, timeout=timeout)
     except Exception as exc:  # an error reply is a failed trial, not a crashed evaluation
         reply = {"success": False, "stage": "service", "reason": str(exc), "metrics": {}}
+    finally:
+        if spec.video:
+            client.query(client.keys.sim_video, {"stop": True}, timeout=120.0)
     end = np.array(client.object_pose()["pos"])
     moved = end - start
     offset = np.array(DEFAULT_OFFSET)
