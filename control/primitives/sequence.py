@@ -23,7 +23,7 @@ class LaunchParams:
     speed: float = param(0.12, 0.01, 0.5, "approach speed [m/s]")
     com_bias: float = param(1.0, 0.0, 1.0, "centre the hand this far from the object origin toward its centre of mass")
     position_margin: float = param(0.03, 0.0, 0.1, "perception error the pre-shape must cage [m]")
-    station: bool = param(True, doc="centre the hand along the long axis at a station chosen from the perceived parts (nearest the centre of mass where no part wider than the one under the hand is in the fingers' way: off a hammer's head); False = at the centre of mass")
+    station: bool = param(False, doc="centre the hand along the long axis at a station chosen from the perceived parts (nearest the centre of mass where no part wider than the one under the hand is in the fingers' way: off a hammer's head); False = at the centre of mass. Off by default: on the hammer the off-centre pinch pivots, the head hangs and touches first at release and the hammer falls over (6/0/0 on seeds 0-5 against 4/3/1 at the centre of mass)")
     station_margin: float = param(0.01, 0.0, 0.1, "perception error along the long axis the station keeps clear of protruding parts [m]")
     local_cage: float = param(0.7, 0.0, 1.0, "cage the cross-section at the station instead of the bounding box when it is below this fraction of the box's half-width (0 = always the box)")
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
-from control.primitives.common import ForceFilter, Prim, finger_cmd, move_to_pose
+from control.primitives.common import ForceFilter, Prim, finger_cmd, hold_for, move_to_pose
 from control.primitives.landing import _surface_normal
 
 G = 9.81
@@ -23,6 +23,7 @@ class LiftParams:
     squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
     min_payload_fraction: float = param(0.4, 0.0, 1.0, "held if the wrist feels this fraction of the expected weight")
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag (0.02 and inside the cap = the old law)")
+    settle_s: float = param(0.3, 0.0, 3.0, "hold still this long after the lift before reading the payload [s]")
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,7 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
     ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance),
                                  timeout_s=p.height / p.speed * 3 + 2, first=state,
                                  i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02)
+    state = yield from hold_for(p.settle_s)  # let the arm come to rest before reading the wrist
     ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
     for _ in range(60):  # 120 ms to read the payload through the filter
         state = yield Action(xdot=np.zeros(6))
