@@ -162,35 +162,11 @@ def grasp_station(per: dict, finger_span: float = 0.045, margin: float = 0.01,
 def _extent(spec: Any) -> np.ndarray:
     """Half-extents of the object's bounding box in its own frame [m] (a default
     small object when no shape is known)."""
-    if not isinstance(spec, dict) or not isinstance(spec.get("parts"), list):
+    boxes = _part_boxes(spec)
+    if not boxes:
         return np.array([0.08, 0.02, 0.02])
-    lo = np.full(3, np.inf)
-    hi = np.full(3, -np.inf)
-    for part in spec["parts"]:
-        try:
-            pos = _vec(part.get("pos", [0, 0, 0]), 3, "part.pos")
-            size = [float(x) for x in part.get("size", [])]
-            euler = _vec(part.get("euler_deg", [0, 0, 0]), 3, "part.euler_deg")
-        except (ValueError, TypeError, AttributeError):
-            continue
-        t = part.get("type")
-        if t == "box" and len(size) == 3:
-            half = np.array(size)
-        elif t in ("cylinder", "capsule") and len(size) >= 2:
-            r, h = size[0], size[1] + (size[0] if t == "capsule" else 0.0)
-            half = np.array([r, r, h])
-        elif t == "sphere" and size:
-            half = np.full(3, size[0])
-        elif t == "ellipsoid" and len(size) == 3:
-            half = np.array(size)
-        else:
-            continue
-        rot = _euler_xyz(np.radians(euler))
-        ext = np.abs(rot) @ half
-        lo = np.minimum(lo, pos - ext)
-        hi = np.maximum(hi, pos + ext)
-    if not np.all(np.isfinite(lo)):
-        return np.array([0.08, 0.02, 0.02])
+    lo = np.min([b[0] for b in boxes], axis=0)
+    hi = np.max([b[1] for b in boxes], axis=0)
     return (hi - lo) / 2
 
 

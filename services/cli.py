@@ -464,7 +464,7 @@ def parser() -> argparse.ArgumentParser:
     b.set_defaults(fn=cmd_bench)
 
     p = sub.add_parser("demo", help="lockstep sim stack, reset a trial, pick and place, shut down")
-    p.add_argument("--object", default="maglite")
+    p.add_argument("--object", default="pipe")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--video", metavar="FILE.mp4", help="render the run offscreen into this file")
     p.add_argument("--clock", choices=["realtime", "lockstep"], default="lockstep")

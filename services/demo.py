@@ -14,7 +14,7 @@ from services.zenoh_config import free_port
 
 
 def main(
-    object_name: str = "maglite",
+    object_name: str = "pipe",
     seed: int = 0,
     timeout: float = 300.0,
     clock: str = "lockstep",

@@ -172,7 +172,7 @@ def test_a_lost_driver_aborts_the_goal_with_an_error_reply_within_200_ms(fresh_s
 @pytest.mark.slow
 def test_demo_picks_and_places_through_the_service():
     out = subprocess.run(
-        [sys.executable, "-m", "services.cli", "demo", "--object", "maglite", "--seed", "0"],
+        [sys.executable, "-m", "services.cli", "demo", "--object", "pipe", "--seed", "0"],
         capture_output=True,
         text=True,
         timeout=600,
