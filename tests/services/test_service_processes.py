@@ -169,8 +169,8 @@ def test_a_lost_driver_aborts_the_goal_with_an_error_reply_within_200_ms(fresh_s
     assert result["error"].body["result"]["stage"] == "aborted"
 
 
-@pytest.mark.slow
 def test_demo_picks_and_places_through_the_service():
+    """The README's quick start: `grasp-hal demo` exits 0 only on a truth-scored success."""
     out = subprocess.run(
         [sys.executable, "-m", "services.cli", "demo", "--object", "pipe", "--seed", "0"],
         capture_output=True,
