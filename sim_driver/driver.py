@@ -257,10 +257,13 @@ class SimDriver(Driver):
         s.inner = d.qpos[self._inner_q].copy()
         s.outer = d.qpos[self._distal_q].copy()
         s.spread = float(d.qpos[self._spread_q[0]])
-        # strain: torque through each distal joint (its axis is -y of the site)
+        # strain: torque through each distal joint, on the joint's axis (-y of the
+        # site). The gauge is mounted so that a fingertip pressed onto a surface
+        # (the load that closes the distal link against its servo) reads higher, as
+        # in the paper's Fig. 9; a grasp contact on the pad (pushing it open) reads lower.
         strain = np.empty(3)
         for i, adr in enumerate(self._strain_adr):
-            tau = -d.sensordata[adr + 1]
+            tau = d.sensordata[adr + 1]
             gain = STRAIN_COUNTS_PER_NM[i] * (1 + STRAIN_NONLINEARITY * abs(tau))
             strain[i] = RAW_UNLOADED + gain * tau + rng.normal(0.0, self.strain_noise)
         fa, ta = self._ft_adr

@@ -148,14 +148,14 @@ def _fingers_on_table(d: SimDriver) -> set[str]:
 def _check_change_is_the_contact_torque(d: SimDriver, finger: int, change: float) -> None:
     tau = _distal_contact_torque(d, FINGERS[finger])
     # the gauge reads the torque the inner link transmits, which balances the contact's
-    assert np.sign(change) == -np.sign(tau), (change, tau)
+    assert np.sign(change) == np.sign(tau), (change, tau)
     scale = abs(change / tau)
     print(f"  {FINGERS[finger]}: contact torque {tau:+.4f} N m, strain change {change:+.1f} "
           f"counts ({scale:.0f} counts per N m)")
     assert 1500 < scale < 2600, "about 2048 counts per N m (+-1 N m rated over the 12 bits)"
 
 
-def test_fingertips_pressed_on_the_table_change_their_strain() -> None:
+def test_fingertips_pressed_on_the_table_raise_their_strain() -> None:
     d, imp, ref, pressed = _press((0.3, 0.3, 0.3), depth=0.03)
     touching = _fingers_on_table(d)
     assert touching == set(FINGERS), f"all three fingertips on the table, got {touching}"
@@ -163,7 +163,7 @@ def test_fingertips_pressed_on_the_table_change_their_strain() -> None:
     change = pressed - ref
     print(f"three fingertips pressed: strain change {change}")
     for i in range(3):
-        assert abs(change[i]) > CONTACT_THRESHOLD
+        assert change[i] > CONTACT_THRESHOLD  # a rise, as in the paper's Fig. 9
         _check_change_is_the_contact_torque(d, i, change[i])
 
 
@@ -176,7 +176,7 @@ def test_one_extended_fingertip_pressed_others_stay_unloaded(extended: int) -> N
     assert touching == {FINGERS[extended]}, touching
     change = pressed - ref
     print(f"{FINGERS[extended]} pressed: strain change {change}")
-    assert abs(change[extended]) > CONTACT_THRESHOLD
+    assert change[extended] > CONTACT_THRESHOLD
     _check_change_is_the_contact_torque(d, extended, change[extended])
     for i in range(3):
         if i != extended:
@@ -184,9 +184,10 @@ def test_one_extended_fingertip_pressed_others_stay_unloaded(extended: int) -> N
     assert not any(d.read().hand.breakaway)
 
 
-def test_an_object_against_the_finger_pad_raises_the_strain() -> None:
+def test_an_object_against_the_finger_pad_changes_the_strain() -> None:
     """Closing onto something (a grasp contact) pushes the distal link open: the
-    gauge rises past the contact threshold within a few ms of the touch."""
+    gauge falls past the contact threshold within a few ms of the touch (the
+    opposite way to a fingertip pressed on the table)."""
     d0 = make_driver(active=False)
     q = d0.data.qpos
     q[d0._inner_q[2]], q[d0._distal_q[2]] = 1.3, 1.3 / 3
@@ -214,5 +215,5 @@ def test_an_object_against_the_finger_pad_raises_the_strain() -> None:
         prev = raw
     assert k_touch is not None, "F3 never touched the obstacle"
     print(f"F3 pad contact: strain change over the first 20 ms {rise}")
-    assert min(rise) > -15, "it must not fall"
-    assert rise[4] > CONTACT_THRESHOLD, "past the threshold within 10 ms"
+    assert max(rise) < 15, "it must not rise"
+    assert rise[4] < -CONTACT_THRESHOLD, "past the threshold within 10 ms"
