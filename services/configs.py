@@ -80,3 +80,30 @@ def renice(increment: int) -> None:
             logging.getLogger(__name__).warning(
                 "nice %+d refused (%s): running at the default priority", increment, exc
             )
+
+
+def node_entry(argv: list[str] | None, prog: str, doc: str | None, cls: type[T], what: str,
+               main: Any, exit_config: int = 2) -> int:
+    """The thin command-line entry every process shares: `--json CONFIG` (or
+    @FILE) and `--log LEVEL`, the config checked, SIGTERM/SIGINT -> a clean stop."""
+    import argparse
+    import signal
+    import sys
+    import threading
+
+    ap = argparse.ArgumentParser(prog=prog, description=doc,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", default="{}", help=f"{cls.__name__} as JSON, or @FILE")
+    ap.add_argument("--log", default="INFO")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=args.log.upper(), stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        config = from_dict(cls, load_json_arg(args.json, "--json"), what)
+    except ConfigError as exc:
+        print(f"grasp-hal {what}: {exc}", file=sys.stderr)
+        return exit_config
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    return int(main(config, stop))

@@ -14,12 +14,10 @@ Run: ``python -m services.controller_node --json '{"robot": "wam0", ...}'``.
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import logging
 import math
 import os
-import signal
 import sys
 import threading
 import time
@@ -41,7 +39,7 @@ from hal.messages import (
     encode_reply,
     unpack,
 )
-from services.configs import ConfigError, from_dict, load_json_arg, renice
+from services.configs import ConfigError, node_entry, renice
 from services.keys import Keys
 from services.replies import (
     MSGPACK,
@@ -496,32 +494,8 @@ def main(config: ControllerNodeConfig, stop: threading.Event | None = None) -> i
 
 
 def entry(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m services.controller_node",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    ap.add_argument("--json", default="{}", help="ControllerNodeConfig as JSON, or @FILE")
-    ap.add_argument("--log", default="INFO")
-    args = ap.parse_args(argv)
-    logging.basicConfig(
-        level=args.log.upper(),
-        stream=sys.stderr,
-        format="%(asctime)s %(name)s %(levelname)s %(message)s",
-    )
-    try:
-        config = from_dict(ControllerNodeConfig, load_json_arg(args.json, "--json"), "controller")
-    except ConfigError as exc:
-        print(f"grasp-hal controller: {exc}", file=sys.stderr)
-        return EXIT_CONFIG
-    stop = threading.Event()
-
-    def handler(signum: int, _frame: Any) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
-    return main(config, stop)
+    return node_entry(argv, "python -m services.controller_node", __doc__, ControllerNodeConfig, "controller",
+                      main, EXIT_CONFIG)
 
 
 if __name__ == "__main__":

@@ -16,13 +16,11 @@ import os
 # offscreen rendering (sim/video) without a display; must precede `import mujoco`
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import argparse
 import logging
 import math
 import os
 import queue
 import random
-import signal
 import sys
 import threading
 import time
@@ -38,7 +36,7 @@ from hal.driver import Driver, create_driver
 from hal.errors import ConfigurationError, MessageError
 from hal.hand import N_FINGERS
 from hal.messages import MAX_MESSAGE_BYTES, CommandMsg, Mode, decode_command, encode_state
-from services.configs import ConfigError, from_dict, load_json_arg, renice
+from services.configs import node_entry, renice
 from services.driver_core import CLOCKS, CoreConfig, DriverCore
 from services.keys import Keys
 from services.replies import (
@@ -737,36 +735,8 @@ def main(config: DriverNodeConfig, stop: threading.Event | None = None) -> int:
     return 0
 
 
-def _install_signals(stop: threading.Event) -> None:
-    def handler(signum: int, _frame: Any) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
-
-
 def entry(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m services.driver_node",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    ap.add_argument("--json", default="{}", help="DriverNodeConfig as JSON, or @FILE")
-    ap.add_argument("--log", default="INFO")
-    args = ap.parse_args(argv)
-    logging.basicConfig(
-        level=args.log.upper(),
-        stream=sys.stderr,
-        format="%(asctime)s %(name)s %(levelname)s %(message)s",
-    )
-    try:
-        config = from_dict(DriverNodeConfig, load_json_arg(args.json, "--json"), "driver")
-    except ConfigError as exc:
-        print(f"grasp-hal driver: {exc}", file=sys.stderr)
-        return EXIT_CONFIG
-    stop = threading.Event()
-    _install_signals(stop)
-    return main(config, stop)
+    return node_entry(argv, "python -m services.driver_node", __doc__, DriverNodeConfig, "driver", main, EXIT_CONFIG)
 
 
 if __name__ == "__main__":

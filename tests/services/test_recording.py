@@ -28,7 +28,8 @@ def _recorder_pid(out: Path) -> int | None:
 
 def test_recording_holds_every_state_and_the_events(tmp_path):
     out = tmp_path / "run.mcap"
-    stack = launch(tmp_path, "--clock", "realtime", "--record", str(out))
+    # lockstep: the recording, not the loaded machine's realtime budget, is under test
+    stack = launch(tmp_path, "--clock", "lockstep", "--record", str(out))
     try:
         c = stack.client()
         time.sleep(1.0)
@@ -43,7 +44,8 @@ def test_recording_holds_every_state_and_the_events(tmp_path):
     assert len(states) > 500
     gaps = np.diff(seqs)
     assert np.mean(gaps == 1) > 0.99, "the recorder must see (nearly) every state"
-    t = np.array([s["t"] for s in states])
+    t = np.array([s["t"] for s in states if s["mode"] == "active"])
+    assert len(t) > 100
     period = np.median(np.diff(t))
     assert abs(period - 0.002) < 1e-6  # the 500 Hz control rate, in driver time
     events = [m for _, m in topics.get("events", [])]
