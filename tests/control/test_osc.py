@@ -114,13 +114,8 @@ def test_hand_velocity_screw_is_tracked_within_5_percent(xdot):
 
 
 def test_controller_does_not_import_the_simulator():
-    code = ("import sys, control.engine, control.primitives, services.controller_node as _n\n"
+    code = ("import sys, control.engine, control.primitives, services.controller_node\n"
             "bad = [m for m in sys.modules if m.startswith('sim_driver')]\n"
             "assert not bad, bad\n")
-    code_no_node = code.replace(", services.controller_node as _n", "")
-    try:
-        import services.controller_node  # noqa: F401
-    except ImportError:
-        code = code_no_node
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
