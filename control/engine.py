@@ -249,7 +249,9 @@ class Engine:
             outcome = Outcome(False, "aborted", f"driver entered {state.mode.value.upper()}: {state.reason}")
             goal.gen.close()
         else:
-            goal.ran = True
+            if not goal.ran:  # the goal's clock starts at its first ACTIVE tick, not at the
+                goal.ran = True  # (timing-dependent) tick where it was picked up
+                goal.started_t = state.robot.t
             try:
                 return goal.gen.send(state)
             except StopIteration as stop:
