@@ -10,15 +10,34 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
+_F64 = np.float64
+_F64_DTYPE = np.dtype(np.float64)
+_isfinite = math.isfinite
+
 
 def frozen_vector(name: str, value: Sequence[float] | FloatArray, size: int) -> FloatArray:
-    """Return `value` as a read-only float64 array of `size`, or raise ValueError naming `name`."""
-    arr = np.array(value, dtype=np.float64).reshape(-1)
-    if arr.shape != (size,):
-        raise ValueError(f"{name}: expected {size} values, got {arr.shape[0]}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: values must be finite, got {arr.tolist()}")
-    arr.setflags(write=False)
+    """Return `value` as a read-only float64 array of `size`, or raise ValueError naming `name`.
+
+    A copy (the caller's array may change later), unless `value` already is a
+    read-only float64 array of `size` that owns its memory (a frozen vector:
+    taken as it is, checked for finiteness again). The finite check is one pass
+    over the values: on vectors this small, cheaper than numpy's reductions.
+    """
+    if type(value) is np.ndarray and value.shape == (size,):
+        flags = value.flags
+        if value.dtype is _F64_DTYPE and not flags.writeable and flags.owndata:
+            arr = value
+        else:
+            arr = value.astype(_F64)  # a copy, whatever the dtype
+    else:
+        arr = np.array(value, dtype=_F64).reshape(-1)
+        if arr.shape != (size,):
+            raise ValueError(f"{name}: expected {size} values, got {arr.shape[0]}")
+    values = arr.tolist()
+    if not all(map(_isfinite, values)):
+        raise ValueError(f"{name}: values must be finite, got {values}")
+    if arr is not value:
+        arr.setflags(write=False)
     return arr
 
 

@@ -13,6 +13,7 @@ import abc
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
@@ -74,6 +75,28 @@ class HandRanges:
 BH280_GEOMETRY = HandGeometry()
 BH280_RANGES = HandRanges()
 
+_STATUS_BY_VALUE = {m.value: m for m in FingerStatus}
+_MODE_BY_VALUE = {m.value: m for m in HandMode}
+
+
+def _enum_tuple(cls: type[IntEnum], by_value: dict[int, Any], values: Any) -> tuple[Any, ...]:
+    """tuple(cls(v) for v in values), by a dict lookup (an Enum call is slow);
+    anything the dict does not know goes through `cls` for its error."""
+    try:
+        return tuple(map(by_value.__getitem__, values))
+    except (KeyError, TypeError):
+        return tuple(cls(v) for v in values)
+
+
+def _finite_scalar(name: str, value: Any) -> float:
+    """float(value), or ValueError naming `name` (as `frozen_vector` words it)."""
+    if isinstance(value, (float, int)):
+        v = float(value)
+        if math.isfinite(v):
+            return v
+        raise ValueError(f"{name}: values must be finite, got {[v]}")
+    return float(frozen_vector(name, [value], 1)[0])
+
 
 @dataclass(frozen=True)
 class HandState:
@@ -96,15 +119,16 @@ class HandState:
     breakaway: tuple[bool, bool, bool] = (False, False, False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "inner", frozen_vector("hand.inner", self.inner, N_FINGERS))
-        object.__setattr__(self, "outer", frozen_vector("hand.outer", self.outer, N_FINGERS))
-        object.__setattr__(self, "spread", float(frozen_vector("hand.spread", [self.spread], 1)[0]))
+        setattr_ = object.__setattr__
+        setattr_(self, "inner", frozen_vector("hand.inner", self.inner, N_FINGERS))
+        setattr_(self, "outer", frozen_vector("hand.outer", self.outer, N_FINGERS))
+        setattr_(self, "spread", _finite_scalar("hand.spread", self.spread))
         if len(self.status) != N_MOTORS:
             raise ValueError(f"hand.status: expected {N_MOTORS} values, got {len(self.status)}")
-        object.__setattr__(self, "status", tuple(FingerStatus(s) for s in self.status))
+        setattr_(self, "status", _enum_tuple(FingerStatus, _STATUS_BY_VALUE, self.status))
         if len(self.breakaway) != N_FINGERS:
             raise ValueError(f"hand.breakaway: expected {N_FINGERS} flags")
-        object.__setattr__(self, "breakaway", tuple(bool(b) for b in self.breakaway))
+        setattr_(self, "breakaway", tuple(map(bool, self.breakaway)))
 
 
 @dataclass(frozen=True)
@@ -126,11 +150,11 @@ class HandCommand:
     def __post_init__(self) -> None:
         if len(self.mode) != N_MOTORS:
             raise ValueError(f"hand.mode: expected {N_MOTORS} modes, got {len(self.mode)}")
-        object.__setattr__(self, "mode", tuple(HandMode(m) for m in self.mode))
+        object.__setattr__(self, "mode", _enum_tuple(HandMode, _MODE_BY_VALUE, self.mode))
         object.__setattr__(self, "value", frozen_vector("hand.value", self.value, N_MOTORS))
         mv = frozen_vector("hand.max_velocity", self.max_velocity, N_MOTORS)
         mt = frozen_vector("hand.max_torque", self.max_torque, N_MOTORS)
-        if np.any(mv < 0) or np.any(mt < 0):
+        if min(mv.tolist()) < 0 or min(mt.tolist()) < 0:
             raise ValueError("hand.max_velocity/max_torque: must be >= 0")
         object.__setattr__(self, "max_velocity", mv)
         object.__setattr__(self, "max_torque", mt)

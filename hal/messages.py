@@ -21,7 +21,7 @@ from hal.arm import N_JOINTS, ArmCommand, ArmState
 from hal.driver import RobotState
 from hal.errors import MessageError
 from hal.force_torque import Wrench
-from hal.hand import N_FINGERS, N_MOTORS, FingerStatus, HandCommand, HandMode, HandState
+from hal.hand import N_FINGERS, N_MOTORS, HandCommand, HandState
 from hal.strain import RAW_MAX, RAW_MIN, StrainReading
 
 SCHEMA_VERSION = 1
@@ -163,12 +163,31 @@ def as_float(v: Any, path: str, lo: float | None = None, hi: float | None = None
     return f
 
 
+_NUMBER_TYPES = frozenset((float, int))
+_INT_TYPES = frozenset((int,))
+
+
 def as_vector(v: Any, n: int, path: str) -> np.ndarray:
     if not isinstance(v, (list, tuple)):
         raise MessageError(f"{path}: expected a list of {n} numbers, got {type(v).__name__}")
     if len(v) != n:
         raise MessageError(f"{path}: expected {n} numbers, got {len(v)}")
-    return np.array([as_float(x, f"{path}[{i}]") for i, x in enumerate(v)])
+    # one pass for the types (bool is not a number here), one for finiteness; the
+    # per-element path below only runs to name the first bad element
+    if _NUMBER_TYPES.issuperset(map(type, v)) and all(map(math.isfinite, v)):
+        arr = np.array(v, dtype=np.float64)
+    else:
+        arr = np.array([as_float(x, f"{path}[{i}]") for i, x in enumerate(v)])
+    arr.setflags(write=False)  # a frozen vector: the HAL types take it without a copy
+    return arr
+
+
+def as_ints(v: Any, path: str, lo: int, hi: int) -> list[int]:
+    """A list of integers in lo..hi; the error names the first bad element."""
+    if (isinstance(v, (list, tuple)) and v and _INT_TYPES.issuperset(map(type, v))
+            and lo <= min(v) and max(v) <= hi):
+        return list(v)
+    return [as_int(x, f"{path}[{i}]", lo, hi) for i, x in enumerate(v)]
 
 
 def _check_version(d: dict[str, Any], what: str) -> None:
@@ -190,10 +209,8 @@ def decode_state(payload: bytes) -> StateMsg:
         raise MessageError(
             f"state.mode: {mode_s!r} is not one of {[m.value for m in Mode]}"
         ) from None
-    strain = [as_int(x, f"state.hand.strain[{i}]", RAW_MIN, RAW_MAX)
-              for i, x in enumerate(field_of(hand, "strain", "state.hand"))]
-    status = [as_int(x, f"state.hand.status[{i}]", 0, 3)
-              for i, x in enumerate(field_of(hand, "status", "state.hand"))]
+    strain = as_ints(field_of(hand, "strain", "state.hand"), "state.hand.strain", RAW_MIN, RAW_MAX)
+    status = as_ints(field_of(hand, "status", "state.hand"), "state.hand.status", 0, 3)
     robot = RobotState(
         t=as_float(field_of(d, "t", "state"), "state.t"),
         arm=ArmState(
@@ -205,8 +222,8 @@ def decode_state(payload: bytes) -> StateMsg:
             inner=as_vector(field_of(hand, "inner", "state.hand"), N_FINGERS, "state.hand.inner"),
             outer=as_vector(field_of(hand, "outer", "state.hand"), N_FINGERS, "state.hand.outer"),
             spread=as_float(field_of(hand, "spread", "state.hand"), "state.hand.spread"),
-            status=tuple(FingerStatus(s) for s in status),  # type: ignore[arg-type]
-            breakaway=tuple(bool(b) for b in field_of(hand, "breakaway", "state.hand")),  # type: ignore[arg-type]
+            status=tuple(status),  # type: ignore[arg-type]
+            breakaway=tuple(map(bool, field_of(hand, "breakaway", "state.hand"))),  # type: ignore[arg-type]
         ),
         strain=StrainReading(raw=tuple(strain)),  # type: ignore[arg-type]
         ft=Wrench(
@@ -234,12 +251,12 @@ def decode_command(payload: bytes) -> CommandMsg:
     modes_raw = field_of(hand, "mode", "command.hand")
     if not isinstance(modes_raw, (list, tuple)) or len(modes_raw) != N_MOTORS:
         raise MessageError(f"command.hand.mode: expected {N_MOTORS} modes (0..3)")
-    modes = tuple(HandMode(as_int(m, f"command.hand.mode[{i}]", 0, 3)) for i, m in enumerate(modes_raw))
+    modes = tuple(as_ints(modes_raw, "command.hand.mode", 0, 3))
     mv = as_vector(field_of(hand, "max_velocity", "command.hand"), N_MOTORS, "command.hand.max_velocity")
     mt = as_vector(field_of(hand, "max_torque", "command.hand"), N_MOTORS, "command.hand.max_torque")
-    if np.any(mv < 0):
+    if min(mv.tolist()) < 0:
         raise MessageError("command.hand.max_velocity: must be >= 0")
-    if np.any(mt < 0):
+    if min(mt.tolist()) < 0:
         raise MessageError("command.hand.max_torque: must be >= 0")
     extra = d.get("extra", {})
     return CommandMsg(
