@@ -41,17 +41,47 @@ class OscGains:
     posture_weight: float = 0.3
 
 
+_EYE = {n: np.eye(n) for n in (6, 7)}
+for _e in _EYE.values():
+    _e.setflags(write=False)
+
+
+def _eye(n: int) -> np.ndarray:
+    e = _EYE.get(n)
+    return np.eye(n) if e is None else e
+
+
 def damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
     """J^T (J J^T + damping I)^-1: the pseudo-inverse, damped near singularities."""
-    return J.T @ np.linalg.inv(J @ J.T + damping * np.eye(J.shape[0]))
+    return J.T @ np.linalg.inv(J @ J.T + damping * _eye(J.shape[0]))
+
+
+def pinv(J: np.ndarray, rcond: float) -> np.ndarray:
+    """``np.linalg.pinv(J, rcond=rcond)`` for a real 2-D `J`: numpy's own steps
+    (SVD, singular values below ``rcond * max`` dropped), without its wrapper's
+    generality; the result is the same to the bit."""
+    u, s, vt = np.linalg.svd(J, full_matrices=False)
+    large = s > rcond * s.max()
+    s = np.divide(1, s, where=large, out=s)
+    s[~large] = 0
+    return np.matmul(vt.T, s[:, np.newaxis] * u.T)
+
+
+_MID = (WAM7_LIMITS.lower + WAM7_LIMITS.upper) / 2
+_RANGE = WAM7_LIMITS.upper - WAM7_LIMITS.lower
+_RANGE2 = _RANGE * _RANGE
 
 
 def joint_limit_gradient(q: np.ndarray, lower: np.ndarray = WAM7_LIMITS.lower,
                          upper: np.ndarray = WAM7_LIMITS.upper) -> np.ndarray:
     """Gradient of H(q) = -sum ((q - mid)/(range))^2: pushes toward mid-range."""
-    mid = (lower + upper) / 2
-    rng = upper - lower
-    return -2.0 * (q - mid) / (rng * rng) * 4.0
+    if lower is WAM7_LIMITS.lower and upper is WAM7_LIMITS.upper:
+        mid, rng2 = _MID, _RANGE2
+    else:
+        mid = (lower + upper) / 2
+        rng = upper - lower
+        rng2 = rng * rng
+    return -2.0 * (q - mid) / rng2 * 4.0
 
 
 class OperationalSpaceController:
@@ -77,10 +107,10 @@ class OperationalSpaceController:
         J = self.robot.jacobian(point)
         Jp = damped_pinv(J, self.gains.damping)
         # the exact projector, so the utility term never moves the hand
-        null = np.eye(7) - np.linalg.pinv(J, rcond=1e-6) @ J
+        null = _eye(7) - pinv(J, rcond=1e-6) @ J
         dq = Jp @ xdot + self.gains.null_gain * null @ self.utility_gradient(q)
         # keep the direction, scale the whole vector under the working speeds
-        scale = np.max(np.abs(dq) / self.gains.max_joint_speed)
+        scale = (np.abs(dq) / self.gains.max_joint_speed).max()
         if scale > 1.0:
             dq = dq / scale
         return dq
