@@ -28,9 +28,12 @@ class SimArm(Arm):
 
     def command_torque(self, command: ArmCommand) -> ArmCommand:
         self._d.require_active("arm")
-        tau = np.clip(command.tau, -self.limits.torque, self.limits.torque)
-        if not np.array_equal(tau, command.tau):
+        # np.clip's result for finite values (ArmCommand's are), by two cheaper ufuncs
+        lim = self.limits.torque
+        tau = np.minimum(np.maximum(command.tau, -lim), lim)
+        if tau.tolist() != command.tau.tolist():
             self._d.clamped += 1
+        tau.setflags(write=False)
         self.tau_cmd = tau
         return ArmCommand(tau=tau)
 
@@ -88,4 +91,4 @@ class SimStrain(StrainGauges):
         self._d = driver
 
     def read(self) -> StrainReading:
-        return StrainReading(raw=tuple(int(v) for v in self._d.sensed.strain))  # type: ignore[arg-type]
+        return StrainReading(raw=tuple(map(int, self._d.sensed.strain.tolist())))  # type: ignore[arg-type]

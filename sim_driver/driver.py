@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from hal.arm import WAM7_KD, WAM7_KP, WAM7_LIMITS
-from hal.driver import Driver
+from hal.driver import Driver, Lifecycle
 from hal.errors import ConfigurationError
 from hal.strain import RAW_MAX, RAW_MIN, RAW_UNLOADED
 from robot_model.description import BASE_HEIGHT
@@ -37,6 +37,14 @@ ROBOT_BASE = (0.0, 0.0, BASE_HEIGHT)
 #: gauge differs a little, as real ones do (calibration is per finger).
 STRAIN_COUNTS_PER_NM = (1900.0, 1750.0, 2050.0)
 STRAIN_NONLINEARITY = 0.08  # relative gain change per N m
+#: The F/T puck's signed 16-bit range: force in 1/256 N, torque in 1/4096 N m.
+_FT_LO = np.array([-128.0] * 3 + [-8.0] * 3)
+_FT_HI = np.array([127.996] * 3 + [7.9998] * 3)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
 
 
 @dataclass
@@ -135,6 +143,9 @@ class SimDriver(Driver):
             raise ConfigurationError(f"sim driver: {exc}") from None
         self.strain_noise = float(strain_noise)
         self.ft_noise = (float(ft_noise[0]), float(ft_noise[1]))
+        self._noise_scale = np.array([self.strain_noise] * 3 + [self.ft_noise[0]] * 3 + [self.ft_noise[1]] * 3)
+        self._strain_gain = np.array(STRAIN_COUNTS_PER_NM)
+        self._ft_quantum = np.array([256.0] * 3 + [4096.0] * 3)
         self.sensed = Sensed()
         self.hand_model = HandModel()
         self.clamped = 0
@@ -170,6 +181,10 @@ class SimDriver(Driver):
         self._spread_act = m.actuator("hand/spread").id
         self._strain_adr = [m.sensor_adr[m.sensor(f"hand/{f}/strain").id] for f in FINGERS]
         self._ft_adr = (m.sensor_adr[m.sensor("ft/force").id], m.sensor_adr[m.sensor("ft/torque").id])
+        self._spread_q0 = int(self._spread_q[0])
+        self._strain_idx = np.array(self._strain_adr) + 1  # the torque about the distal axis
+        fa, ta = self._ft_adr
+        self._ft_idx = np.r_[fa:fa + 3, ta:ta + 3]
         self._obj_qadr = (m.jnt_qposadr[m.joint(f"{OBJECT_BODY}/free").id]
                           if self.object_spec is not None else None)
         self._obj_vadr = (m.jnt_dofadr[m.joint(f"{OBJECT_BODY}/free").id]
@@ -222,12 +237,11 @@ class SimDriver(Driver):
 
     def cycle(self) -> None:
         d, m = self.data, self.model
-        from hal.driver import Lifecycle
-
         active = self.lifecycle is Lifecycle.ACTIVE
-        inner = d.qpos[self._inner_q]
-        distal = d.qpos[self._distal_q]
-        spread = float(d.qpos[self._spread_q[0]])
+        qpos = d.qpos
+        inner = qpos[self._inner_q]
+        distal = qpos[self._distal_q]
+        spread = float(qpos[self._spread_q0])
         inner_force = np.abs(d.actuator_force[self._inner_act])
         it, dt_, st, tlim = self.hand_model.tick(
             self.control_period, inner, distal, spread, inner_force, INNER_KP
@@ -235,48 +249,54 @@ class SimDriver(Driver):
         stuck = self.faults.get("finger_stuck")
         if stuck is not None:  # fault injection: a finger jammed where it is
             it[stuck], dt_[stuck] = inner[stuck], distal[stuck]
-        d.ctrl[self._inner_act] = it
-        d.ctrl[self._distal_act] = dt_
-        d.ctrl[self._spread_act] = st
-        m.actuator_forcerange[self._inner_act, 0] = -tlim[:3]
-        m.actuator_forcerange[self._inner_act, 1] = tlim[:3]
+        ctrl = d.ctrl
+        ctrl[self._inner_act] = it
+        ctrl[self._distal_act] = dt_
+        ctrl[self._spread_act] = st
+        t3 = tlim[:3]
+        forcerange = m.actuator_forcerange
+        forcerange[self._inner_act, 0] = -t3
+        forcerange[self._inner_act, 1] = t3
+        arm_act = self._arm_act
         for _ in range(self.substeps):
-            tau = self.arm.tau_cmd if active else self._brake_torque()
-            d.ctrl[self._arm_act] = tau
+            ctrl[arm_act] = self.arm.tau_cmd if active else self._brake_torque()
             mujoco.mj_step(m, d)
-        self.arm_tau_applied = np.array(d.ctrl[self._arm_act])
+        self.arm_tau_applied = ctrl[arm_act]  # a copy (fancy indexing)
         self._sense()
         if self.video is not None:
             self.video.maybe_frame(d)
 
     def _sense(self) -> None:
-        d, s, rng = self.data, self.sensed, self.rng
-        s.q = d.qpos[self._arm_qadr].copy()
-        s.dq = d.qvel[self._arm_vadr].copy()
-        s.tau = d.actuator_force[self._arm_act].copy()
-        s.inner = d.qpos[self._inner_q].copy()
-        s.outer = d.qpos[self._distal_q].copy()
-        s.spread = float(d.qpos[self._spread_q[0]])
+        """Read the sensors after a step. Every array stored in `sensed` is new and
+        read-only (never changed afterwards), so the HAL values take it without a copy."""
+        d, s = self.data, self.sensed
+        qpos = d.qpos
+        s.q = _frozen(qpos[self._arm_qadr])  # fancy indexing copies
+        s.dq = _frozen(d.qvel[self._arm_vadr])
+        s.tau = _frozen(d.actuator_force[self._arm_act])
+        s.inner = _frozen(qpos[self._inner_q])
+        s.outer = _frozen(qpos[self._distal_q])
+        s.spread = float(qpos[self._spread_q0])
+        sd = d.sensordata
+        # one draw for the three strain and the six F/T noises: the same numbers, in
+        # the same order, as three scalar draws and two of three
+        noise = self.rng.normal(0.0, self._noise_scale)
         # strain: torque through each distal joint, on the joint's axis (-y of the
         # site). The gauge is mounted so that a fingertip pressed onto a surface
         # (the load that closes the distal link against its servo) reads higher, as
         # in the paper's Fig. 9; a grasp contact on the pad (pushing it open) reads lower.
-        strain = np.empty(3)
-        for i, adr in enumerate(self._strain_adr):
-            tau = d.sensordata[adr + 1]
-            gain = STRAIN_COUNTS_PER_NM[i] * (1 + STRAIN_NONLINEARITY * abs(tau))
-            strain[i] = RAW_UNLOADED + gain * tau + rng.normal(0.0, self.strain_noise)
-        fa, ta = self._ft_adr
-        ft = np.concatenate([d.sensordata[fa:fa + 3], d.sensordata[ta:ta + 3]])
-        ft[:3] += rng.normal(0.0, self.ft_noise[0], 3)
-        ft[3:] += rng.normal(0.0, self.ft_noise[1], 3)
+        tau = sd[self._strain_idx]
+        gain = self._strain_gain * (1 + STRAIN_NONLINEARITY * np.abs(tau))
+        strain = RAW_UNLOADED + gain * tau + noise[:3]
+        ft = sd[self._ft_idx] + noise[3:]
         # the puck's wire format: 1/256 N and 1/4096 N m, signed 16 bit
-        ft[:3] = np.clip(np.round(ft[:3] * 256) / 256, -128, 127.996)
-        ft[3:] = np.clip(np.round(ft[3:] * 4096) / 4096, -8, 7.9998)
+        q = self._ft_quantum
+        ft = np.round(ft * q) / q
+        np.minimum(np.maximum(ft, _FT_LO, out=ft), _FT_HI, out=ft)
         self._apply_sensor_faults(strain, ft)
-        s.strain = np.clip(np.round(strain), RAW_MIN, RAW_MAX)
-        s.ft = ft
-        self.ft.history.append(ft.copy())
+        s.strain = _frozen(np.clip(np.round(strain), RAW_MIN, RAW_MAX))
+        s.ft = _frozen(ft)
+        self.ft.history.append(ft)
 
     def _apply_sensor_faults(self, strain: np.ndarray, ft: np.ndarray) -> None:
         f = self.faults

@@ -14,6 +14,7 @@ without breakaway [rad].
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -32,6 +33,22 @@ MAX_LAG = 0.12
 STALL_CYCLES = 50
 STALL_EPS = 0.004  # [rad] of progress a moving finger must make per window
 REACHED_TOL = 0.02  # [rad]
+
+
+def clip(x: float, lo: float, hi: float) -> float:
+    """``float(np.clip(x, lo, hi))`` for one float: numpy's comparisons in its
+    order (a NaN passes through), without a ufunc call."""
+    x = float(x)
+    if x != x:
+        return x
+    y = x if x > lo else float(lo)
+    if y != y:
+        return y
+    return y if y < hi else float(hi)
+
+
+def _floats(v: Any) -> list[float]:
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
 
 
 @dataclass
@@ -71,25 +88,28 @@ class HandModel:
 
     def command(self, cmd: HandCommand) -> None:
         r = self.ranges
+        values = cmd.value.tolist()
+        max_velocity = cmd.max_velocity.tolist()
+        max_torque = cmd.max_torque.tolist()
         for i, m in enumerate(self.motors):
             lo, hi = (r.inner[0], r.inner_command_max) if i < 3 else r.spread
             vcap = r.finger_speed if i < 3 else r.spread_speed
             tcap = r.finger_torque if i < 3 else r.spread_torque
             mode = cmd.mode[i]
-            value = float(cmd.value[i])
-            m.vmax = min(float(cmd.max_velocity[i]), vcap)
-            m.tmax = min(float(cmd.max_torque[i]), tcap)
+            value = values[i]
+            m.vmax = min(max_velocity[i], vcap)
+            m.tmax = min(max_torque[i], tcap)
             if mode == HandMode.POSITION:
-                goal = float(np.clip(value, lo, hi))
+                goal = clip(value, lo, hi)
                 if m.mode != HandMode.POSITION or abs(goal - m.goal) > 1e-9:
                     m.status = FingerStatus.MOVING
                     m.stall_count = 0
                 m.goal = goal
             elif mode == HandMode.VELOCITY:
-                m.value = float(np.clip(value, -vcap, vcap))
+                m.value = clip(value, -vcap, vcap)
                 m.status = FingerStatus.MOVING if abs(m.value) > 0 else FingerStatus.REACHED
             elif mode == HandMode.TORQUE:
-                m.value = float(np.clip(value, -tcap, tcap))
+                m.value = clip(value, -tcap, tcap)
                 m.status = FingerStatus.MOVING
             m.mode = mode
 
@@ -101,21 +121,23 @@ class HandModel:
         force limits [N m] to apply until the next tick.
         """
         r = self.ranges
-        inner_t = np.zeros(3)
-        distal_t = np.zeros(3)
-        tlim = np.zeros(4)
+        # plain floats: the same IEEE arithmetic as numpy scalars, at a fraction of the cost
+        inner_l, distal_l, force_l = _floats(inner), _floats(distal), _floats(inner_force)
+        inner_t = [0.0, 0.0, 0.0]
+        distal_t = [0.0, 0.0, 0.0]
+        tlim = [0.0, 0.0, 0.0, 0.0]
         for i, m in enumerate(self.motors):
-            pos = self.motor_position(i, inner[i], distal[i]) if i < 3 else spread
+            pos = self.motor_position(i, inner_l[i], distal_l[i]) if i < 3 else spread
             lo, hi = (r.inner[0], r.inner_command_max) if i < 3 else r.spread
             if m.mode == HandMode.POSITION:
                 err = m.goal - m.setpoint
-                step = float(np.clip(err, -m.vmax * dt, m.vmax * dt))
+                step = clip(err, -m.vmax * dt, m.vmax * dt)
                 # a blocked motor does not wind its setpoint up
                 if abs(m.setpoint + step - pos) <= MAX_LAG or abs(m.setpoint + step - pos) < abs(m.setpoint - pos):
                     m.setpoint += step
                 self._update_status(m, pos)
             elif m.mode == HandMode.VELOCITY:
-                nxt = float(np.clip(m.setpoint + m.value * dt, lo, hi))
+                nxt = clip(m.setpoint + m.value * dt, lo, hi)
                 if abs(nxt - pos) <= MAX_LAG:
                     m.setpoint = nxt
             elif m.mode == HandMode.TORQUE:
@@ -125,8 +147,8 @@ class HandModel:
                 m.setpoint = pos
             tlim[i] = m.tmax
             if i < 3:
-                inner_t[i], distal_t[i] = self._finger_targets(i, m, inner[i], distal[i], inner_force[i])
-        return inner_t, distal_t, self.motors[3].setpoint, tlim
+                inner_t[i], distal_t[i] = self._finger_targets(i, m, inner_l[i], distal_l[i], force_l[i])
+        return np.array(inner_t), np.array(distal_t), self.motors[3].setpoint, np.array(tlim)
 
     def _update_status(self, m: MotorState, pos: float) -> None:
         if m.status == FingerStatus.STALLED:
@@ -159,8 +181,8 @@ class HandModel:
         if self.breakaway[i]:
             b = self.break_at[i]
             d = b * c + (m.setpoint - b) * BREAKAWAY_GAIN
-            return b, float(np.clip(d, r.outer[0], r.outer[1]))
-        return m.setpoint, float(np.clip(m.setpoint * c, r.outer[0], r.outer[1]))
+            return b, clip(d, r.outer[0], r.outer[1])
+        return m.setpoint, clip(m.setpoint * c, r.outer[0], r.outer[1])
 
     def status(self) -> tuple[FingerStatus, ...]:
         return tuple(m.status for m in self.motors)
