@@ -312,12 +312,15 @@ class DriverCore:
         """Send to the hand unless it is what the hand already has (saves a bus
         round trip on the real hand, and time on every tick)."""
         last = self._sent_hand
-        if (
-            last is not None
-            and last.mode == cmd.mode
-            and np.array_equal(last.value, cmd.value)
-            and np.array_equal(last.max_velocity, cmd.max_velocity)
-            and np.array_equal(last.max_torque, cmd.max_torque)
+        if last is not None and (
+            last is cmd
+            or (
+                last.mode == cmd.mode
+                # np.array_equal of these finite 4-vectors, without its wrapper
+                and last.value.tolist() == cmd.value.tolist()
+                and last.max_velocity.tolist() == cmd.max_velocity.tolist()
+                and last.max_torque.tolist() == cmd.max_torque.tolist()
+            )
         ):
             return
         self.driver.hand.command(cmd)

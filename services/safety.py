@@ -56,18 +56,27 @@ class SafetyLimits:
 
 
 def clamp_torque(tau: np.ndarray, limits: SafetyLimits) -> tuple[np.ndarray | None, bool]:
-    """(clamped torque, whether clamping changed it); None when any value is not finite."""
+    """(clamped torque, read-only, and whether clamping changed it); None when any
+    value is not finite."""
     tau = np.asarray(tau, dtype=float)
-    if tau.shape != limits.joints.torque.shape or not np.all(np.isfinite(tau)):
+    lim = limits.joints.torque
+    if tau.shape != lim.shape:
         return None, False
-    out = np.clip(tau, -limits.joints.torque, limits.joints.torque)
-    return out, bool(np.any(out != tau))
+    values = tau.tolist()
+    if not all(map(math.isfinite, values)):
+        return None, False
+    # np.clip's result for finite values, by two cheaper ufuncs
+    out = np.minimum(np.maximum(tau, -lim), lim)
+    out.setflags(write=False)
+    return out, out.tolist() != values
 
 
 def arm_violation(state: RobotState, limits: SafetyLimits) -> str | None:
     """Why the arm must HOLD now (too fast, or beyond a joint limit), or None."""
     j = limits.joints
     q, dq = state.arm.q, state.arm.dq
+    if not _arm_may_violate(q.tolist(), dq.tolist(), limits):
+        return None
     fast = np.abs(dq) > j.velocity
     if np.any(fast):
         i = int(np.argmax(np.abs(dq) - j.velocity))
@@ -87,8 +96,23 @@ def arm_violation(state: RobotState, limits: SafetyLimits) -> str | None:
     return None
 
 
+def _arm_may_violate(q: list[float], dq: list[float], limits: SafetyLimits) -> bool:
+    """The tests of `arm_violation` on plain floats (the same comparisons as its
+    array ones): False when no joint trips, the case of nearly every tick."""
+    j = limits.joints
+    tol, v = limits.position_tolerance, limits.outward_speed
+    for qi, dqi, vel, lo, hi in zip(q, dq, j.velocity.tolist(), j.lower.tolist(), j.upper.tolist(),
+                                    strict=True):
+        below, above = lo - qi, qi - hi
+        if (abs(dqi) > vel or below > tol or above > tol or (below > 0 and dqi < -v)
+                or (above > 0 and dqi > v)):
+            return True
+    return False
+
+
 def force_violation(state: RobotState, limits: SafetyLimits) -> str | None:
-    f = float(np.linalg.norm(state.ft.force))
+    force = state.ft.force
+    f = math.sqrt(force.dot(force))  # np.linalg.norm of a vector, without its wrapper
     if f > limits.force_limit:
         return f"wrist force {f:.1f} N above the limit {limits.force_limit:.0f} N"
     return None
