@@ -10,6 +10,7 @@ velocity screw through Eq. 1-2, or a hold, plus a hand command); it returns an
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 import uuid
@@ -47,11 +48,15 @@ class Action:
         xdot: hand velocity screw (v [m/s], w [rad/s]) in the base frame, or None to hold.
         point: the point whose velocity `xdot` is [m] (default: the palm centre).
         hand: a hand command, or None to keep the last one.
+        load: a force [N, base frame] the arm must supply at the wrist F/T sensor beyond
+            its own model (a held payload's weight, as the wrist measures it), added to
+            the computed torque as J^T load; None = none.
     """
 
     xdot: np.ndarray | None = None
     point: np.ndarray | None = None
     hand: HandCommand | None = None
+    load: np.ndarray | None = None
 
 
 @dataclass
@@ -72,6 +77,7 @@ class Context:
     series: dict[str, list[Any]]
     dt: float
     memory: dict[str, Any] = field(default_factory=dict)  # shared between the stages of a sequence
+    last_t: float = 0.0  # robot time of the newest state the primitive was sent [s]
 
     def record(self, stage: str | None = None, **values: Any) -> None:
         """Add to this tick's row of the stage's time series (a call with `t` starts a row).
@@ -220,11 +226,13 @@ class Engine:
         if action is None or action.xdot is None:
             if self._hold_q is None:
                 self._hold_q = r.arm.q.copy()
-            if np.max(np.abs(self._hold_q - r.arm.q)) > 0.2:  # the robot was moved (reset)
+            if np.abs(self._hold_q - r.arm.q).max() > 0.2:  # the robot was moved (reset)
                 self._hold_q = r.arm.q.copy()
             tau = self.robot.bias() + HOLD_KP * (self._hold_q - r.arm.q) - HOLD_KD * r.arm.dq
         else:
             tau, _ = self.osc.step(r.arm.q, r.arm.dq, action.xdot, action.point)
+            if action.load is not None:
+                tau = tau + self.robot.jacobian(self.robot.ft_position())[:3].T @ action.load
             self._hold_q = None
         if action is not None and action.hand is not None:
             self._hand_cmd = action.hand
@@ -232,9 +240,11 @@ class Engine:
             self._hand_cmd = HandCommand.hold(r.hand)
         if state.mode != Mode.ACTIVE:
             self._hold_q = r.arm.q.copy()
-        tau = np.clip(tau, -WAM7_LIMITS.torque, WAM7_LIMITS.torque)
-        if not np.all(np.isfinite(tau)):
+        lim = WAM7_LIMITS.torque
+        tau = np.minimum(np.maximum(tau, -lim), lim)  # np.clip's result (a NaN stays NaN), cheaper
+        if not all(map(math.isfinite, tau.tolist())):
             tau = self.robot.bias()
+        tau.setflags(write=False)  # a frozen vector: ArmCommand takes it without a copy
         return CommandMsg(seq=state.seq, arm=ArmCommand(tau=tau), hand=self._hand_cmd,
                           sent_wall=time.time())
 
@@ -252,6 +262,7 @@ class Engine:
             if not goal.ran:  # the goal's clock starts at its first ACTIVE tick, not at the
                 goal.ran = True  # (timing-dependent) tick where it was picked up
                 goal.started_t = state.robot.t
+            goal.ctx.last_t = state.robot.t
             try:
                 return goal.gen.send(state)
             except StopIteration as stop:

@@ -27,14 +27,14 @@ def param(default: Any, lo: float | None = None, hi: float | None = None,
     return dataclasses.field(default=default, metadata=meta)
 
 
-def _check_number(name: str, v: Any, lo: float | None, hi: float | None) -> float:
+def _check_number(name: str, v: Any, lo: float | None, hi: float | None, prefix: str = "params") -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ParamError(f"params.{name}: expected a number, got {type(v).__name__} {v!r}")
+        raise ParamError(f"{prefix}.{name}: expected a number, got {type(v).__name__} {v!r}")
     f = float(v)
     if not math.isfinite(f):
-        raise ParamError(f"params.{name}: must be finite, got {v!r}")
+        raise ParamError(f"{prefix}.{name}: must be finite, got {v!r}")
     if (lo is not None and f < lo) or (hi is not None and f > hi):
-        raise ParamError(f"params.{name}: {f:g} outside the allowed range [{lo}, {hi}]")
+        raise ParamError(f"{prefix}.{name}: {f:g} outside the allowed range [{lo}, {hi}]")
     return f
 
 
@@ -65,9 +65,9 @@ def parse(cls: type[T], raw: Any, prefix: str = "params") -> T:
             n = md.get("size") or len(default)
             if not isinstance(v, (list, tuple)) or len(v) != n:
                 raise ParamError(f"{prefix}.{name}: expected a list of {n} numbers, got {v!r}")
-            out[name] = tuple(_check_number(f"{name}[{i}]", x, md["lo"], md["hi"]) for i, x in enumerate(v))
+            out[name] = tuple(_check_number(f"{name}[{i}]", x, md["lo"], md["hi"], prefix) for i, x in enumerate(v))
         elif isinstance(default, (int, float)) or default is None:
-            out[name] = _check_number(name, v, md.get("lo"), md.get("hi"))
+            out[name] = _check_number(name, v, md.get("lo"), md.get("hi"), prefix)
         elif isinstance(default, str):
             if not isinstance(v, str):
                 raise ParamError(f"{prefix}.{name}: expected a string, got {v!r}")

@@ -38,12 +38,19 @@ class RobotModel:
         self.palm = m.site("hand/palm").id
         self.ft_site = m.site("wam/ft").id
         self.tips = np.array([m.site(f"hand/{f}/tip").id for f in FINGERS])
-        self._jp = np.zeros((3, m.nv))
-        self._jr = np.zeros((3, m.nv))
+        self._jac = np.zeros((6, m.nv))  # rows: linear (mj_jac's jacp), angular (jacr)
+        self._jp = self._jac[:3]
+        self._jr = self._jac[3:]
         self._M = np.zeros((m.nv, m.nv))
+        self._arm_ix = np.ix_(self.arm_v, self.arm_v)
 
     def update(self, q: np.ndarray, dq: np.ndarray, hand: HandState | None = None) -> None:
-        """Set the measured configuration and compute kinematics and dynamics."""
+        """Set the measured configuration and compute kinematics and dynamics.
+
+        MuJoCo's position and velocity stages only (what this class reads: site
+        poses, Jacobians, the mass matrix, C + g), not `mj_forward`'s actuation,
+        acceleration, constraint and sensor stages: ``data``'s sensors and
+        accelerations are not computed."""
         d = self.data
         d.qpos[self.arm_q] = q
         d.qvel[:] = 0
@@ -52,12 +59,17 @@ class RobotModel:
             d.qpos[self.inner_q] = hand.inner
             d.qpos[self.distal_q] = hand.outer
             d.qpos[self.spread_q] = hand.spread
-        mujoco.mj_forward(self.model, d)
+        mujoco.mj_fwdPosition(self.model, d)
+        mujoco.mj_fwdVelocity(self.model, d)
 
     # ----- kinematics (after update)
     def palm_pose(self) -> HandPose:
         return HandPose(self.data.site_xpos[self.palm].copy(),
                         self.data.site_xmat[self.palm].reshape(3, 3).copy())
+
+    def ft_position(self) -> np.ndarray:
+        """The wrist F/T sensor's origin [m], base frame."""
+        return self.data.site_xpos[self.ft_site].copy()
 
     def ft_rotation(self) -> np.ndarray:
         return self.data.site_xmat[self.ft_site].reshape(3, 3).copy()
@@ -72,12 +84,12 @@ class RobotModel:
         p = self.data.site_xpos[self.palm] if point is None else point
         body = self.model.site_bodyid[self.palm]
         mujoco.mj_jac(self.model, self.data, self._jp, self._jr, p, body)
-        return np.vstack([self._jp[:, self.arm_v], self._jr[:, self.arm_v]])
+        return self._jac[:, self.arm_v]  # a new array (fancy indexing)
 
     # ----- dynamics (after update)
     def mass_matrix(self) -> np.ndarray:
         mujoco.mj_fullM(self.model, self.data, self._M)  # MuJoCo >= 3.10 signature
-        return self._M[np.ix_(self.arm_v, self.arm_v)].copy()
+        return self._M[self._arm_ix]  # a new array (fancy indexing)
 
     def bias(self) -> np.ndarray:
         """C(q, dq) + g(q) for the arm joints [N m] (hand included as a load)."""

@@ -12,8 +12,9 @@ for seed in seeds:
     req = {"params": {"grasp_mode": mode}} if mode else {}
     r = lb.run('pick_and_place', req)
     p1 = lb.driver.object_pose()[0]
-    st = r['metrics'].get('stages', {})
+    st = r["metrics"].get("stages", {})
+    durs = {k: round(v.get("duration_s", 0), 1) for k, v in st.items()}
     print(obj, seed, r['success'], r['stage'], r['reason'], 'wall %.1f sim %.1f' % (time.time()-t, r['duration_s']),
-          'moved', np.round(p1 - z0, 3), 'payload', st.get('lift', {}).get('payload_n'), 'impact', r['metrics'].get('impact_speed_mps'))
+          'moved', np.round(p1 - z0, 3), 'payload', st.get('lift', {}).get('payload_n'), "impact", r["metrics"].get("impact_speed_mps"), durs)
     if len(sys.argv) > 4:
         for k, v in st.items(): print('   ', k, v)

@@ -50,6 +50,32 @@ class ForceFilter:
         return self.value
 
 
+class PayloadSupport:
+    """The weight of a held payload, from the wrist F/T, as a load the arm supplies.
+
+    The arm's model knows the arm and the hand, not what the hand holds; without
+    this the velocity loop needs a large velocity error to carry a heavy object
+    and the hand lags centimetres behind its goal. Only the vertical component
+    that holds the payload *up* is passed on, clipped to `cap` [N], so a contact
+    pushing the hand up (fingertips on the table) can never be fed back into a
+    push down. `f_free` is the wrist force with the hand empty (base frame)."""
+
+    def __init__(self, dt: float, f_free: np.ndarray | None, cap: float, cutoff_hz: float = 3.0) -> None:
+        self.ff = ForceFilter(dt, cutoff_hz)
+        self.f_free = f_free
+        self.cap = cap
+        self.load = np.zeros(3)
+        self.frozen = False
+
+    def update(self, state: StateMsg, ft_rot: np.ndarray) -> np.ndarray | None:
+        if self.f_free is None:
+            return None
+        if not self.frozen:
+            f = self.ff.update(state, ft_rot)
+            self.load = np.array([0.0, 0.0, min(self.cap, max(0.0, float(f[2] - self.f_free[2])))])
+        return self.load
+
+
 class StrainWatch:
     """Strain change from a reference, contact flags with hysteresis, fault checks."""
 
@@ -117,15 +143,18 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
                  ang_speed: float = 0.5, tol: float = 0.004, ang_tol: float = 0.02,
                  timeout_s: float = 20.0, hand: HandCommand | None = None,
                  first: StateMsg | None = None, i_limit: float = 0.02,
-                 i_after_cap: bool = False) -> Generator[Action, StateMsg, bool]:
+                 i_after_cap: bool = False, gain: float = 4.0,
+                 support: PayloadSupport | None = None) -> Generator[Action, StateMsg, bool]:
     """Servo the palm to (pos_d, rot_d) with a saturated P law on the velocity screw.
 
     The integral (clipped to `i_limit`) takes up what the velocity loop leaves,
     e.g. a payload's weight; with `i_after_cap` it is added after the speed cap,
-    so a heavy payload cannot stall the hand with the capped demand."""
+    so a heavy payload cannot stall the hand with the capped demand. `gain` [1/s]
+    sets how fast the last centimetres close (time constant 1/gain). `support`
+    carries a held payload's weight."""
     state = first if first is not None else (yield Action(hand=hand))
     t0 = state.robot.t
-    k, ki = 2.0, 1.5
+    k, ki = gain, 1.5
     integral = np.zeros(6)
     while True:
         pose = ctx.robot.palm_pose()
@@ -149,16 +178,19 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
         if i_after_cap:
             v = v + ki * integral[:3]
             w = w + ki * integral[3:]
-        state = yield Action(xdot=np.concatenate([v, w]), hand=hand)
+        load = support.update(state, ctx.robot.ft_rotation()) if support is not None else None
+        state = yield Action(xdot=np.concatenate([v, w]), hand=hand, load=load)
         hand = None
 
 
 def hold_for(seconds: float, hand: HandCommand | None = None,
-             first: StateMsg | None = None) -> Generator[Action, StateMsg, StateMsg]:
+             first: StateMsg | None = None, support: PayloadSupport | None = None,
+             ctx: Context | None = None) -> Generator[Action, StateMsg, StateMsg]:
     state = first if first is not None else (yield Action(hand=hand))
     t0 = state.robot.t
     while state.robot.t - t0 < seconds:
-        state = yield Action(xdot=np.zeros(6), hand=hand)
+        load = support.update(state, ctx.robot.ft_rotation()) if support is not None and ctx is not None else None
+        state = yield Action(xdot=np.zeros(6), hand=hand, load=load)
         hand = None
     return state
 

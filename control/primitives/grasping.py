@@ -125,7 +125,9 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
                         all(abs(h.inner[i] - goal[i]) < 0.05 or stuck[i] for i in moving):
                     wp += 1  # Algorithm 2, line 8-9: every finger reached its waypoint
                     if wp >= n_wp:
-                        if stopped.all():  # all on the object, not all blocked: good enough
+                        # all on the object, not all blocked: good enough; so is F3 against one of
+                        # F1/F2 (the other closed past the object's end, e.g. beside a hammer's head)
+                        if stopped.all() or (stopped[2] and (stopped[0] or stopped[1])):
                             phase = "squeeze" if p.mode == "pinch" else phase
                             if p.mode != "pinch":
                                 phase = "envelop"

@@ -36,13 +36,13 @@ class Preshape:
     cage_radius: float  # fingertips' distance from the palm centre [m]
 
 
-def choose_preshape(extent: np.ndarray, position_margin: float = 0.03) -> Preshape:
+def choose_preshape(extent: np.ndarray, position_margin: float = 0.03, cup_spread: float = 0.25) -> Preshape:
     """Pick the pre-shape from the perceived object's half-extents (object frame,
     x = long axis in the rest pose)."""
     hx, hy = float(extent[0]), float(extent[1])
     elongated = hx > 1.8 * hy
     if elongated:
-        kind, spread = "cup", 0.25
+        kind, spread = "cup", cup_spread
         need = hy + position_margin + 0.012
     else:
         kind, spread = "tripod", math.radians(60)
@@ -79,3 +79,22 @@ def launch_pose(obj_pos: np.ndarray, obj_rot: np.ndarray, surface_point: np.ndar
     foot = obj_pos - np.dot(obj_pos - surface_point, n) * n
     pos = foot + n * (pre.tip_depth + hover)
     return pos, rot
+
+
+FLAT_RATIO = 0.7
+
+
+def auto_grasp_mode(perception: dict | None, flat_ratio: float = FLAT_RATIO) -> str:
+    """Pinch or envelop, from the perceived object's bounding shape (no per-object code).
+
+    A round cross-section (a pen, a Maglite, a pipe: height about its width)
+    is held well by the fingertips: pinch. A flat one (a cellphone, a hammer
+    with its head across the handle: height under `flat_ratio` of the width)
+    rolls or slips out of three fingertips and is wrapped: envelop. Measured
+    in simulation over 4 trials per object and mode (tools/batch_trials.py):
+    cellphone 0/4 pinch, 3/4 envelop; hammer 0/4 pinch (the head rolls it out),
+    4/4 envelop; Maglite 4/4 pinch, 3/4 envelop."""
+    if perception is None:
+        return "pinch"
+    ext = np.asarray(perception["extent"], float)
+    return "envelop" if ext[2] < flat_ratio * ext[1] else "pinch"

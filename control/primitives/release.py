@@ -32,13 +32,16 @@ from hal.hand import FingerStatus
 
 @dataclass(frozen=True)
 class ReleaseParams:
-    descend_speed: float = param(0.03, 0.002, 0.1, "approach speed toward the surface, far from it [m/s]")
-    touch_speed: float = param(0.01, 0.001, 0.05, "approach speed near the expected contact [m/s]")
-    slow_margin: float = param(0.07, 0.0, 0.3, "go slow from this far above the expected contact [m]")
-    accel: float = param(0.05, 0.005, 1.0, "ramp of the descent speed [m/s^2]")
+    descend_speed: float = param(0.06, 0.002, 0.1, "approach speed toward the surface, far from it [m/s]")
+    touch_speed: float = param(0.02, 0.001, 0.05, "approach speed near the expected contact [m/s]")
+    slow_margin: float = param(0.03, 0.0, 0.3, "go slow from this far above the expected contact [m]")
+    accel: float = param(0.10, 0.005, 1.0, "ramp of the descent speed [m/s^2]")
     settle_s: float = param(0.4, 0.0, 3.0, "hold still before taking the reference force [s]")
     filter_hz: float = param(8.0, 0.5, 50.0, "low-pass of the wrist force while looking for contact [Hz]")
+    min_payload_fraction: float = param(0.5, 0.0, 1.0, "fail unless the wrist feels this fraction of the expected weight before the release (the object was lost on the way; not checked under 0.5 N)")
     contact_force: float = param(0.3, 0.2, 20.0, "wrist unloading along the normal that means contact [N]")
+    far_contact_force: float = param(2.0, 0.0, 20.0, "added to contact_force above the slow zone, where the hand moves fast [N]")
+    far_contact_fraction: float = param(0.3, 0.0, 1.0, "and this fraction of the payload [N/N]")
     max_descent: float = param(0.3, 0.01, 0.6, "give up after this descent [m]")
     place_speed: float = param(0.005, 0.0, 0.05, "after first contact, keep lowering at this speed [m/s]")
     place_depth: float = param(0.003, -0.03, 0.03, "lower the palm to this far below its grasp height at most [m]")
@@ -52,7 +55,7 @@ class ReleaseParams:
     max_speed: float = param(0.03, 0.001, 0.1, "cap on the compliant hand speed while opening [m/s]")
     open_inner: float = param(0.7, 0.0, 2.0, "inner angle to open to [rad]")
     waypoints: float = param(6, 1, 50, "opening waypoints")
-    finger_speed: float = param(0.4, 0.05, 2.5, "opening speed [rad/s]")
+    finger_speed: float = param(0.8, 0.05, 2.5, "opening speed [rad/s]")
     finger_torque: float = param(1.0, 0.1, 1.8, "finger torque limit while opening [N m]")
     k_hold: float = param(4.0, 0.0, 20.0, "hold the palm's position across the normal and its orientation at this gain [1/s] (0 = pure velocity, the arm may creep)")
     feedforward: bool = param(True, doc="raise the hand at the rate the opening fingertips reach down (the counterpart of the grasp's feedforward; an addition to the paper), so they do not dig into the surface and shove the hand and the object")
@@ -61,7 +64,7 @@ class ReleaseParams:
     k_floor: float = param(5.0, 0.0, 50.0, "gain of the tip floor [1/s]")
     floor_speed: float = param(0.04, 0.0, 0.1, "cap on the tip floor's hand speed [m/s]")
     retreat: float = param(0.10, 0.0, 0.4, "back away this far after opening [m]")
-    retreat_speed: float = param(0.04, 0.005, 0.3, "retreat speed [m/s]")
+    retreat_speed: float = param(0.10, 0.005, 0.3, "retreat speed [m/s]")
 
 
 def release(ctx: Context, raw: dict) -> Prim:
@@ -76,12 +79,16 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
     ff = ForceFilter(ctx.dt, cutoff_hz=p.filter_hz)
     t_hold = state.robot.t
     acc = []
+    support = ctx.memory.get("support")  # the held payload's weight, carried by the lift/transport
     while state.robot.t - t_hold < p.settle_s or len(acc) < 25:  # at rest, then average the reference
         f = ff.update(state, robot.ft_rotation())
         if state.robot.t - t_hold >= p.settle_s * 0.5:
             acc.append(f.copy())
-        state = yield Action(xdot=np.zeros(6))
+        load = support.update(state, robot.ft_rotation()) if support is not None else None
+        state = yield Action(xdot=np.zeros(6), load=load)
     f_ref = np.mean(acc, axis=0)
+    if support is not None:
+        support.frozen = True  # from here a constant: the surface taking the weight must not feed back
     start = robot.palm_pose().pos.copy()
     rot0 = robot.palm_pose().rot.copy()
     # how far down the surface is expected: the palm's height over it at grasp time
@@ -94,6 +101,11 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
         slow_after = max(0.0, h_now - h_grasp - p.slow_margin)
     f_free = ctx.memory.get("f_free")
     payload = max(0.0, float(np.dot(f_ref - f_free, n))) if f_free is not None else 0.0
+    expected = (ctx.perception or {}).get("mass")
+    if f_free is not None and expected is not None and float(expected) * 9.81 >= 0.5 \
+            and payload < p.min_payload_fraction * float(expected) * 9.81:
+        return Outcome(False, "release", f"object lost before the release: wrist feels {payload:.2f} N of "
+                       f"{float(expected) * 9.81:.2f} N expected", {})
     impact = 0.0
     speed = 0.0
     touched = False
@@ -105,7 +117,11 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
             return Outcome(False, "release", f"sensor fault: {exc}", {})
         unload = float(np.dot(f_ref - fw, n))  # the surface pushing the hand/object up
         descent = float(np.dot(start - robot.palm_pose().pos, n))
-        if not touched and unload > p.contact_force:
+        # far above the expected contact (fast, with the payload's inertia in the reading)
+        # only a clear unloading is a contact; near it, the sensitive threshold
+        far = slow_after is not None and descent < slow_after
+        threshold = p.contact_force + (p.far_contact_force + p.far_contact_fraction * payload if far else 0.0)
+        if not touched and unload > threshold:
             touched = True  # first contact (paper: F_r here)
             J = robot.jacobian()
             impact = float(abs(np.dot((J @ state.robot.arm.dq)[:3], n)))
@@ -132,14 +148,18 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
         speed = min(target, speed + p.accel * ctx.dt) if speed < target else max(target, speed - p.accel * ctx.dt)
         ctx.record(t=state.robot.t, stage="release", f_n=unload, v=speed)
         hold = station_keep(robot, start, rot0, n, p.k_hold, p.k_hold) if p.k_hold > 0 else np.zeros(6)
-        state = yield Action(xdot=np.concatenate([-n * speed, np.zeros(3)]) + hold)
+        load = support.load if support is not None else None
+        state = yield Action(xdot=np.concatenate([-n * speed, np.zeros(3)]) + hold, load=load)
     if f_r is None:
         f_r = fw.copy()
     t1 = state.robot.t
+    phases = {"descend_s": (t_touch if touched else t1) - t_hold, "place_s": t1 - t_touch if touched else 0.0}
     while state.robot.t - t1 < p.press_s:  # stop and let the object settle on the surface
         fw = ff.update(state, robot.ft_rotation())
         hold = station_keep(robot, start, rot0, n, p.k_hold, p.k_hold) if p.k_hold > 0 else np.zeros(6)
-        state = yield Action(xdot=hold)
+        # the surface has the object: hand its weight over from the arm's support
+        fade = max(0.0, 1.0 - (state.robot.t - t1) / max(p.press_s, 1e-6))
+        state = yield Action(xdot=hold, load=support.load * fade if support is not None else None)
     f_r = fw.copy() if p.ref_after_placing else f_r
     hand = state.robot.hand
     spread = hand.spread
@@ -149,6 +169,7 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
     wp = 0
     cmd = finger_cmd(np.maximum(wps[0], 0.0), spread, p.finger_speed, p.finger_torque)
     t0 = state.robot.t
+    phases["press_s"] = t0 - t1
     level = ctx.memory.get("surface_level")  # the surface along n, found by the landing
     depth_prev = _tip_depth(robot)
     while True:
@@ -180,7 +201,8 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
         cmd = None
     placed = robot.palm_pose().pos.copy()
     dest = ctx.memory.get("destination")
-    metrics = {"impact_speed_mps": impact}
+    phases["open_s"] = state.robot.t - t0
+    metrics = {"impact_speed_mps": impact, "phases_s": phases}
     if dest is not None:
         metrics["placement_error_m"] = float(np.linalg.norm((placed - dest) - np.dot(placed - dest, n) * n))
     if p.retreat > 0:

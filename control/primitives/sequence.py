@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -12,7 +13,7 @@ from control.perception import grasp_station
 from control.primitives.common import ForceFilter, Prim, finger_cmd, hold_for, move_to_pose
 from control.primitives.grasping import GraspParams, grasping
 from control.primitives.landing import LandParams, landing
-from control.primitives.preshape import choose_preshape, launch_pose
+from control.primitives.preshape import auto_grasp_mode, choose_preshape, launch_pose
 from control.primitives.release import ReleaseParams, releasing
 from control.primitives.transport import LiftParams, TransportParams, lifting, transporting
 
@@ -20,9 +21,10 @@ from control.primitives.transport import LiftParams, TransportParams, lifting, t
 @dataclass(frozen=True)
 class LaunchParams:
     hover: float = param(0.03, 0.005, 0.2, "fingertips above the perceived surface at launch [m]")
-    speed: float = param(0.12, 0.01, 0.5, "approach speed [m/s]")
+    speed: float = param(0.16, 0.01, 0.5, "approach speed [m/s]")
     com_bias: float = param(1.0, 0.0, 1.0, "centre the hand this far from the object origin toward its centre of mass")
     position_margin: float = param(0.03, 0.0, 0.1, "perception error the pre-shape must cage [m]")
+    cup_spread: float = param(0.5, 0.0, 1.0, "spread of the cup pre-shape [rad]: F1 and F2 this far apart along the long axis resist the object pitching in the grasp (0.5 against 0.25, 4 trials each: Maglite placed 0.8-3.5 cm off against 2.8-4.7 cm, hammer 3/4 against 1/4)")
     station: bool = param(False, doc="centre the hand along the long axis at a station chosen from the perceived parts (nearest the centre of mass where no part wider than the one under the hand is in the fingers' way: off a hammer's head); False = at the centre of mass. Off by default: on the hammer the off-centre pinch pivots, the head hangs and touches first at release and the hammer falls over (6/0/0 on seeds 0-5 against 4/3/1 at the centre of mass)")
     station_margin: float = param(0.01, 0.0, 0.1, "perception error along the long axis the station keeps clear of protruding parts [m]")
     local_cage: float = param(0.7, 0.0, 1.0, "cage the cross-section at the station instead of the bounding box when it is below this fraction of the box's half-width (0 = always the box)")
@@ -53,7 +55,7 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
         gp = np.array([x, gp[1], gp[2]])
         if w < p.local_cage * extent[1]:
             extent = np.array([extent[0], w, extent[2]])
-    pre = choose_preshape(extent, p.position_margin)
+    pre = choose_preshape(extent, p.position_margin, p.cup_spread)
     centre = per["pos"] + per["rot"] @ gp
     pos, rot = launch_pose(centre, per["rot"], per["surface_point"], per["surface_normal"], pre,
                            p.hover, current_x=ctx.robot.palm_pose().rot[:, 0])
@@ -79,28 +81,62 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
 
 @dataclass(frozen=True)
 class PickPlaceParams:
-    grasp_mode: str = param("pinch", choices=("pinch", "envelop"), doc="grasp used")
+    grasp_mode: str = param("auto", choices=("auto", "pinch", "envelop"), doc="grasp used; auto = chosen from the perceived object's shape and weight (control/primitives/preshape.py: auto_grasp_mode)")
     destination: tuple = param((0.0, 0.0, 0.0), -2.0, 2.0, "palm position to carry to; all zero = offset", size=3)
     offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "carry by this when destination is zero [m]", size=3)
     lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")
 
 
+STAGE_PARAMS = {"launch": LaunchParams, "land": LandParams, "grasp": GraspParams,
+                "lift": LiftParams, "transport": TransportParams, "release": ReleaseParams}
+
+
+def stage_params(raw: dict) -> tuple[PickPlaceParams, dict]:
+    """Parse a pick_and_place request: its own parameters, and per-stage maps
+    (``{"grasp": {"f_attract": 4}}``) of the stages' parameters."""
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        from control.params import ParamError
+
+        raise ParamError(f"params: expected a map, got {type(raw).__name__}")
+    own = {k: v for k, v in raw.items() if k not in STAGE_PARAMS}
+    p = parse(PickPlaceParams, own)
+    per = {}
+    for name, cls in STAGE_PARAMS.items():
+        sub = dict(raw.get(name) or {}) if isinstance(raw.get(name), dict) else raw.get(name)
+        if name == "lift" and isinstance(sub, dict):
+            sub.setdefault("height", p.lift_height)
+        elif name == "transport" and isinstance(sub, dict):
+            sub.setdefault("destination", list(p.destination))
+            sub.setdefault("offset", list(p.offset))
+        per[name] = parse(cls, sub, prefix=f"params.{name}")
+    return p, per
+
+
 def pick_and_place(ctx: Context, raw: dict) -> Prim:
-    p = parse(PickPlaceParams, raw)
+    p, per = stage_params(raw)
     _need_perception(ctx)
     state = yield Action()
     metrics: dict = {"stages": {}}
+    mode = p.grasp_mode
+    if mode == "auto":
+        mode = (raw or {}).get("grasp", {}).get("mode") or auto_grasp_mode(ctx.perception)
+    grasp_p = dataclasses.replace(per["grasp"], mode=mode)
+    metrics["grasp_mode"] = mode
     stages = [
-        ("launch", lambda s: launching(ctx, LaunchParams(), s)),
-        ("land", lambda s: landing(ctx, LandParams(), s)),
-        ("grasp", lambda s: grasping(ctx, GraspParams(mode=p.grasp_mode), s)),
-        ("lift", lambda s: lifting(ctx, LiftParams(height=p.lift_height), s)),
-        ("transport", lambda s: transporting(ctx, TransportParams(destination=p.destination, offset=p.offset), s)),
-        ("release", lambda s: releasing(ctx, ReleaseParams(), s)),
+        ("launch", lambda s: launching(ctx, per["launch"], s)),
+        ("land", lambda s: landing(ctx, per["land"], s)),
+        ("grasp", lambda s: grasping(ctx, grasp_p, s)),
+        ("lift", lambda s: lifting(ctx, per["lift"], s)),
+        ("transport", lambda s: transporting(ctx, per["transport"], s)),
+        ("release", lambda s: releasing(ctx, per["release"], s)),
     ]
     for name, fn in stages:
+        t_stage = state.robot.t
         out = yield from fn(state)
-        metrics["stages"][name] = {"success": out.success, "reason": out.reason, **out.metrics}
+        metrics["stages"][name] = {"success": out.success, "reason": out.reason, **out.metrics,
+                                   "duration_s": ctx.last_t - t_stage}
         for k, v in out.metrics.items():
             if k == "max_strain_delta":
                 metrics[k] = list(np.maximum(metrics.get(k, [0, 0, 0]), v))

@@ -9,7 +9,7 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
-from control.primitives.common import ForceFilter, Prim, finger_cmd, hold_for, move_to_pose
+from control.primitives.common import ForceFilter, PayloadSupport, Prim, finger_cmd, hold_for, move_to_pose
 from control.primitives.landing import _surface_normal
 
 G = 9.81
@@ -18,10 +18,11 @@ G = 9.81
 @dataclass(frozen=True)
 class LiftParams:
     height: float = param(0.12, 0.01, 0.4, "lift height along the surface normal [m]")
-    speed: float = param(0.06, 0.005, 0.3, "lift speed [m/s]")
+    speed: float = param(0.10, 0.005, 0.3, "lift speed [m/s]")
     hold_torque: float = param(1.5, 0.1, 1.8, "finger torque while holding [N m]")
     squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
-    min_payload_fraction: float = param(0.4, 0.0, 1.0, "held if the wrist feels this fraction of the expected weight")
+    min_payload_fraction: float = param(0.7, 0.0, 1.0, "held if the wrist feels this fraction of the expected weight (an object lifted by one end and dragging feels about half); not checked under min_payload_n")
+    min_payload_n: float = param(0.5, 0.0, 20.0, "below this expected weight the wrist cannot tell held from dropped: no check [N]")
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag (0.02 and inside the cap = the old law)")
     settle_s: float = param(0.3, 0.0, 3.0, "hold still this long after the lift before reading the payload [s]")
 
@@ -36,10 +37,13 @@ class TransportParams:
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag")
 
 
-def squeeze(state, torque: float, advance: float = 0.25):  # noqa: ANN001, ANN201
-    """Hold the grasp: finger goals `advance` [rad] past where the fingers are, at `torque`."""
+def squeeze(state, torque: float, advance: float = 0.25, grasp_inner: np.ndarray | None = None):  # noqa: ANN001, ANN201
+    """Hold the grasp: finger goals `advance` [rad] past where the fingers closed on the
+    object (`grasp_inner`, remembered by the grasp; else where they are now), at `torque`.
+    From the grasp, not from now: the lift's and the transport's squeezes do not add up."""
     h = state.robot.hand
-    return finger_cmd(np.minimum(h.inner + advance, 2.4), h.spread, 0.5, torque)
+    base = h.inner if grasp_inner is None else np.asarray(grasp_inner, float)
+    return finger_cmd(np.minimum(base + advance, 2.4), h.spread, 0.5, torque)
 
 
 def lift(ctx: Context, raw: dict) -> Prim:
@@ -54,13 +58,14 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
     pose = robot.palm_pose()
     start = pose.pos.copy()
     target = start + n * p.height
-    ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance),
+    support = payload_support(ctx)
+    ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_inner")),
                                  timeout_s=p.height / p.speed * 3 + 2, first=state,
-                                 i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02)
-    state = yield from hold_for(p.settle_s)  # let the arm come to rest before reading the wrist
+                                 i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=support)
+    state = yield from hold_for(p.settle_s, support=support, ctx=ctx)  # come to rest before reading the wrist
     ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
     for _ in range(60):  # 120 ms to read the payload through the filter
-        state = yield Action(xdot=np.zeros(6))
+        state = yield Action(xdot=np.zeros(6), load=support.update(state, robot.ft_rotation()))
         fw = ff.update(state, robot.ft_rotation())
     lifted = float(np.dot(robot.palm_pose().pos - start, n))
     metrics = {"lift_height_m": lifted}
@@ -69,12 +74,22 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
         payload = float(np.dot(fw - f_free, np.array([0, 0, 1.0])))  # the arm holds it up
         metrics["payload_n"] = payload
         expected = _expected_weight(ctx)
-        if expected is not None and payload < p.min_payload_fraction * expected:
+        if expected is not None and expected >= p.min_payload_n and payload < p.min_payload_fraction * expected:
             return Outcome(False, "lift", f"object not held: wrist feels {payload:.2f} N of "
                            f"{expected:.2f} N expected", metrics)
     if not ok and lifted < 0.8 * p.height:
         return Outcome(False, "lift", f"lifted only {lifted:.3f} m of {p.height:g} m", metrics)
     return Outcome(True, "lift", "", metrics)
+
+
+def payload_support(ctx: Context) -> PayloadSupport:
+    """The payload support of this sequence (made by the lift, used until the release)."""
+    sup = ctx.memory.get("support")
+    if sup is None:
+        expected = _expected_weight(ctx)
+        cap = 1.5 * expected + 1.0 if expected is not None else 15.0
+        sup = ctx.memory["support"] = PayloadSupport(ctx.dt, ctx.memory.get("f_free"), cap)
+    return sup
 
 
 def _expected_weight(ctx: Context) -> float | None:
@@ -94,9 +109,9 @@ def transporting(ctx: Context, p: TransportParams, state) -> Prim:  # noqa: ANN0
     if not np.any(dest):
         dest = pose.pos + np.array(p.offset)
     ctx.memory["destination"] = dest.copy()
-    ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance),
+    ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_inner")),
                                  timeout_s=np.linalg.norm(dest - pose.pos) / p.speed * 3 + 2, first=state,
-                                 i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02)
+                                 i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=payload_support(ctx))
     err = float(np.linalg.norm(ctx.robot.palm_pose().pos - dest))
     if not ok and err > 0.015:
         return Outcome(False, "transport", f"did not reach the destination ({err:.3f} m off)",

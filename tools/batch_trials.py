@@ -1,0 +1,42 @@
+"""In-process batch of pick-and-place trials (no Zenoh), scored like `grasp-hal eval`.
+
+    python tools/batch_trials.py OBJ[,OBJ..] [--modes pinch,envelop] [--n 5] [--start 0] [--seed 0]
+
+For quick experiments while tuning; the evaluation of record is `grasp-hal eval`
+through the service. The truth is read only here, to score, never by the controller."""
+import argparse, json, time
+import numpy as np
+from sim_driver.driver import SimDriver
+from sim_driver.loopback import Loopback
+from control.engine import Engine
+from evaluation.trials import PLACE_TOLERANCE_M, REST_TOLERANCE_M, DEFAULT_OFFSET, trial_seed
+
+ap = argparse.ArgumentParser()
+ap.add_argument("objects")
+ap.add_argument("--modes", default="")
+ap.add_argument("--n", type=int, default=5)
+ap.add_argument("--start", type=int, default=0)
+ap.add_argument("--seed", type=int, default=0)
+ap.add_argument("--params", default="{}", help="pick_and_place params (JSON), e.g. '{\"grasp\": {\"f_attract\": 4}}'")
+a = ap.parse_args()
+for obj in a.objects.split(","):
+    lb = Loopback(SimDriver(object=obj), Engine())
+    for mode in (a.modes.split(",") if a.modes else [None]):
+        ok = 0
+        for i in range(a.start, a.start + a.n):
+            seed = trial_seed(a.seed, obj, i)
+            tr = lb.reset(object=obj, seed=seed)
+            z0 = np.array(tr["true"]["pos"])
+            t = time.time()
+            params = dict(json.loads(a.params), **({"grasp_mode": mode} if mode else {}))
+            r = lb.run("pick_and_place", {"params": params})
+            moved = lb.driver.object_pose()[0] - z0
+            err = float(np.linalg.norm(moved[:2] - np.array(DEFAULT_OFFSET)[:2]))
+            placed = err < PLACE_TOLERANCE_M and abs(moved[2]) < REST_TOLERANCE_M
+            good = bool(r["success"]) and placed
+            ok += good
+            st = r["metrics"].get("stages", {})
+            print(f"{obj:12s} {mode or '-':8s} {i:3d} {'OK ' if good else 'BAD'} {r['stage']:9s} "
+                  f"err {err:.3f} dz {moved[2]:+.3f} sim {r['duration_s']:.1f} wall {time.time() - t:.1f} "
+                  f"strain {np.max(r['metrics'].get('max_strain_delta', [0])):.0f} {r['reason'][:70]}", flush=True)
+        print(f"== {obj} {mode}: {ok}/{a.n}", flush=True)
