@@ -84,6 +84,16 @@ def joint_limit_gradient(q: np.ndarray, lower: np.ndarray = WAM7_LIMITS.lower,
     return -2.0 * (q - mid) / rng2 * 4.0
 
 
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one number: numpy's comparisons in its order (a NaN passes)."""
+    if x != x:
+        return x
+    y = x if x > lo else lo
+    if y != y:
+        return y
+    return y if y < hi else hi
+
+
 class OperationalSpaceController:
     """Turns a desired hand velocity screw into joint torques."""
 
@@ -136,7 +146,7 @@ class OperationalSpaceController:
 def pose_error(pos: np.ndarray, rot: np.ndarray, pos_d: np.ndarray, rot_d: np.ndarray) -> np.ndarray:
     """6-vector (position error; orientation error as a rotation vector), base frame."""
     r_err = rot_d @ rot.T
-    angle = np.arccos(np.clip((np.trace(r_err) - 1) / 2, -1.0, 1.0))
+    angle = np.arccos(_clip((r_err.trace() - 1) / 2, -1.0, 1.0))
     if angle < 1e-9:
         w = np.zeros(3)
     else:
