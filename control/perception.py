@@ -113,8 +113,35 @@ def cross_section(parts: list, x: float) -> tuple[float, float, float]:
     return w, min(lo[2] for lo, _ in cover), max(hi[2] for _, hi in cover)
 
 
+def thick_station(per: dict, min_width: float, hold_margin: float = 0.02,
+                  step: float = 0.0025) -> float | None:
+    """The station nearest the centre of mass where the object is at least
+    `min_width` [m, half-width] thick for `hold_margin` either side (so the
+    perception error does not put the fingers on a thin part: a screwdriver's
+    shaft beside its handle); None if the centre of mass is already there, the
+    parts are unknown, or no part is that thick. Nothing per object."""
+    parts = per.get("parts") or []
+    if not parts or min_width <= 0:
+        return None
+    com_x = float(per["com"][0])
+    x_lo = min(lo[0] for lo, _ in parts)
+    x_hi = max(hi[0] for _, hi in parts)
+    xs = np.arange(x_lo, x_hi + step / 2, step)
+    prof = np.array([cross_section(parts, float(x))[0] for x in xs])
+
+    def ok(x: float) -> bool:
+        win = np.abs(xs - x) <= max(hold_margin, step / 2)
+        return bool(np.min(prof[win]) >= min_width - 1e-9)
+
+    if ok(com_x):
+        return None
+    good = [float(x) for x in xs if ok(float(x))]
+    return min(good, key=lambda x: abs(x - com_x)) if good else None
+
+
 def grasp_station(per: dict, finger_span: float = 0.045, margin: float = 0.01,
-                  tol: float = 0.01, step: float = 0.0025, min_width: float = 0.0) -> tuple[float, float]:
+                  tol: float = 0.01, step: float = 0.0025, min_width: float = 0.0,
+                  hold_margin: float = 0.0) -> tuple[float, float]:
     """Where along the long axis (object x) to centre the hand, and the widest
     cross-section the fingers may meet there.
 
@@ -123,7 +150,9 @@ def grasp_station(per: dict, finger_span: float = 0.045, margin: float = 0.01,
     window must be no wider (within `tol`) than the centre, so no finger lands
     on a protruding part (a hammer head); a narrower part (a screwdriver's shaft)
     is allowed, as the pivot torque of a grasp far from the centre of mass costs
-    more. With `min_width` > 0, parts thinner than it are avoided when possible.
+    more. With `min_width` > 0, parts thinner than it are avoided when possible:
+    the cross-section is at least `min_width` for `hold_margin` either side of
+    the station (see also `thick_station`, which applies that rule alone).
     Of the stations that pass, the one
     nearest the centre of mass; the margin is relaxed if none pass; the centre of
     mass when the parts are unknown. Works for any spec: nothing per object.
@@ -143,7 +172,9 @@ def grasp_station(per: dict, finger_span: float = 0.045, margin: float = 0.01,
         w = finger_span + m
         best = None
         for i, x in enumerate(xs):
-            if x - w < x_lo - 1e-9 or x + w > x_hi + 1e-9 or prof[i, 0] < need - 1e-9:
+            if x - w < x_lo - 1e-9 or x + w > x_hi + 1e-9:
+                continue
+            if need > 0 and np.min(prof[np.abs(xs - x) <= max(hold_margin, step / 2), 0]) < need - 1e-9:
                 continue
             win = np.abs(xs - x) <= w
             sticks_out = (prof[win] - prof[i]) * np.array([1.0, -1.0, 1.0])  # wider, lower, higher

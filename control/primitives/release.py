@@ -43,11 +43,13 @@ class ReleaseParams:
     far_contact_force: float = param(2.0, 0.0, 20.0, "added to contact_force above the slow zone, where the hand moves fast [N]")
     far_contact_fraction: float = param(0.3, 0.0, 1.0, "and this fraction of the payload [N/N]")
     max_descent: float = param(0.3, 0.01, 0.6, "give up after this descent [m]")
-    place_speed: float = param(0.005, 0.0, 0.05, "after first contact, keep lowering at this speed [m/s]")
+    place_speed: float = param(0.01, 0.0, 0.05, "after first contact, keep lowering at this speed [m/s]")
     place_depth: float = param(0.003, -0.03, 0.03, "lower the palm to this far below its grasp height at most [m]")
     support_fraction: float = param(0.7, 0.0, 2.0, "placed once the wrist unloads by this fraction of the payload (+ contact_force)")
     max_press: float = param(6.0, 0.5, 30.0, "placed at the latest when the surface pushes this hard [N]")
-    place_timeout_s: float = param(8.0, 0.1, 20.0, "placed at the latest this long after first contact [s]")
+    place_timeout_s: float = param(4.0, 0.1, 20.0, "placed at the latest this long after first contact [s]")
+    to_grasp_height: bool = param(True, doc="after first contact, lower until the palm is back at its grasp height (the object then lies as it lay); False = until the surface carries support_fraction of the payload")
+    stall_s: float = param(0.5, 0.05, 5.0, "placed when the palm has not gone 1 mm lower for this long after first contact [s]")
     ref_after_placing: bool = param(True, doc="F_r for the compliant opening: the force once placed (True) or at first contact (False, the paper)")
     press_s: float = param(0.3, 0.0, 3.0, "after contact, let the object settle before opening [s]")
     k_fp: float = param(0.01, 0.0, 0.1, "K_fp while opening [m/s/N]")
@@ -127,12 +129,18 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
             impact = float(abs(np.dot((J @ state.robot.arm.dq)[:3], n)))
             t_touch = state.robot.t
             f_r = fw.copy()
+            stall_d, stall_t = descent, t_touch
         if touched:
-            # keep lowering slowly until the surface carries the object (its weight off the
-            # wrist) or the palm is back at its grasp height: the object then lies as it lay
+            # keep lowering slowly until the palm is back at its grasp height, so the object
+            # lies as it lay (an object held tilted touches with one end first and pivots
+            # down flat), or, with no grasp height known, until the surface carries it
             at_grasp = slow_after is not None and descent >= slow_after + p.slow_margin + p.place_depth
-            if unload > p.support_fraction * payload + p.contact_force or at_grasp \
-                    or unload > p.max_press or state.robot.t - t_touch > p.place_timeout_s:
+            carried = unload > p.support_fraction * payload + p.contact_force
+            if descent > stall_d + 0.001:
+                stall_d, stall_t = descent, state.robot.t
+            stalled = state.robot.t - stall_t > p.stall_s  # something under the hand stops it
+            if (at_grasp if (slow_after is not None and p.to_grasp_height) else carried) \
+                    or unload > p.max_press or stalled or state.robot.t - t_touch > p.place_timeout_s:
                 break
         if descent > p.max_descent:
             return Outcome(False, "release", f"no contact with the surface within {p.max_descent:g} m", {})

@@ -9,7 +9,7 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
-from control.perception import grasp_station
+from control.perception import grasp_station, thick_station
 from control.primitives.common import ForceFilter, Prim, finger_cmd, hold_for, move_to_pose
 from control.primitives.grasping import GraspParams, grasping
 from control.primitives.landing import LandParams, landing
@@ -27,6 +27,8 @@ class LaunchParams:
     cup_spread: float = param(0.5, 0.0, 1.0, "spread of the cup pre-shape [rad]: F1 and F2 this far apart along the long axis resist the object pitching in the grasp (0.5 against 0.25, 4 trials each: Maglite placed 0.8-3.5 cm off against 2.8-4.7 cm, hammer 3/4 against 1/4)")
     station: bool = param(False, doc="centre the hand along the long axis at a station chosen from the perceived parts (nearest the centre of mass where no part wider than the one under the hand is in the fingers' way: off a hammer's head); False = at the centre of mass. Off by default: on the hammer the off-centre pinch pivots, the head hangs and touches first at release and the hammer falls over (6/0/0 on seeds 0-5 against 4/3/1 at the centre of mass)")
     station_margin: float = param(0.01, 0.0, 0.1, "perception error along the long axis the station keeps clear of protruding parts [m]")
+    thin_part: float = param(0.008, 0.0, 0.05, "when the centre of mass is on or near a part thinner than this half-width (a screwdriver's shaft beside its handle), grasp at the nearest station at least this thick instead [m]; 0 = always at the centre of mass (6/6 against 5/6 on the screwdriver; no other library object is moved)")
+    thin_margin: float = param(0.02, 0.0, 0.1, "that station keeps this far along the axis from the thin part [m] (the perception error)")
     local_cage: float = param(0.7, 0.0, 1.0, "cage the cross-section at the station instead of the bounding box when it is below this fraction of the box's half-width (0 = always the box)")
 
 
@@ -50,6 +52,9 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
     assert per is not None
     extent = np.array(per["extent"], float)
     gp = p.com_bias * np.asarray(per["com"], float)
+    thick_x = thick_station(per, p.thin_part, p.thin_margin) if not p.station else None
+    if thick_x is not None:
+        gp = np.array([thick_x, gp[1], gp[2]])
     if p.station:
         x, w = grasp_station(per, margin=p.station_margin)
         gp = np.array([x, gp[1], gp[2]])
