@@ -244,7 +244,11 @@ def decode_state(payload: bytes) -> StateMsg:
 
 def decode_command(payload: bytes) -> CommandMsg:
     """Decode and check a command. Limits are not applied here (the driver does that)."""
-    d = unpack(payload, "command")
+    return command_from_map(unpack(payload, "command"))
+
+
+def command_from_map(d: dict[str, Any]) -> CommandMsg:
+    """`decode_command` of a payload already unpacked (by `unpack`, or msgpack with the same options)."""
     _check_version(d, "command")
     arm = as_map(field_of(d, "arm", "command"), "command.arm")
     hand = as_map(field_of(d, "hand", "command"), "command.hand")

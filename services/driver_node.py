@@ -35,7 +35,14 @@ import zenoh
 from hal.driver import Driver, create_driver
 from hal.errors import ConfigurationError, MessageError
 from hal.hand import N_FINGERS
-from hal.messages import MAX_MESSAGE_BYTES, CommandMsg, Mode, decode_command, encode_state
+from hal.messages import (
+    MAX_MESSAGE_BYTES,
+    CommandMsg,
+    Mode,
+    command_from_map,
+    decode_command,
+    encode_state,
+)
 from services.configs import node_entry, renice
 from services.driver_core import CLOCKS, CoreConfig, DriverCore
 from services.keys import Keys
@@ -151,7 +158,7 @@ class DriverNode:
         self.wake = threading.Event()
         self._lock = threading.Lock()
         self._newest: CommandMsg | None = None  # newest decoded command
-        self._pending: list[bytes] = []  # received, not yet decoded
+        self._pending: list[tuple[bytes, dict[str, Any] | None]] = []  # received (and unpacked), not yet decoded
         self._newest_seq = -1
         self.conflicts = 0
         self.superseded = 0
@@ -184,14 +191,14 @@ class DriverNode:
         """Queue the bytes of every command (the loop decodes them: a short
         callback, no GIL contention with the tick; each bad one is counted)."""
         t = time.monotonic()
-        seq = _peek_seq(raw)
+        body, seq = _peek(raw)
         with self._lock:
             if len(self._pending) >= MAX_PENDING:  # a flood: drop without decoding
                 self.dropped += 1
                 self.last_drop = f"command flood: more than {MAX_PENDING} commands in one tick"
                 return
             if seq is None:
-                self._pending.append(raw)  # decoded by the loop for its error message
+                self._pending.append((raw, None))  # decoded by the loop for its error message
                 return
             self.received += 1
             if seq > self._published:
@@ -205,16 +212,16 @@ class DriverNode:
                 i = seq % self._ring
                 if self._pub_seq[i] == seq:
                     self.latency.add(t - self._pub_t[i])
-            self._pending.append(raw)
+            self._pending.append((raw, body))
         self.wake.set()
 
     def _take_command(self) -> CommandMsg | None:
         """The newest valid command; a bad one is dropped and counted, never applied."""
         with self._lock:
             pending, self._pending = self._pending, []
-        for raw in pending:
+        for raw, body in pending:
             try:
-                cmd = decode_command(raw)
+                cmd = decode_command(raw) if body is None else command_from_map(body)
             except MessageError as exc:
                 self._count_drop(exc)
                 continue
@@ -269,7 +276,7 @@ class DriverNode:
     # ------------------------------------------------------------- requests
 
     def _handle_requests(self) -> None:
-        while True:
+        while not self.requests.empty():  # (the common case: nothing queued, no exception)
             try:
                 kind, query, request, as_json = self.requests.get_nowait()
             except queue.Empty:
@@ -676,18 +683,19 @@ class CommandFaults:
             deliver(raw)
 
 
-def _peek_seq(raw: bytes) -> int | None:
-    """The ``seq`` of a command without decoding the rest (None if there is none)."""
+def _peek(raw: bytes) -> tuple[dict[str, Any] | None, int | None]:
+    """A command's map as `hal.messages.unpack` gives it, and its ``seq``, without
+    checking the rest; (None, None) when there is no such map or no valid seq."""
     if len(raw) > MAX_MESSAGE_BYTES:
-        return None
+        return None, None
     try:
         d = msgpack.unpackb(raw, raw=False, strict_map_key=True)
     except Exception:
-        return None
+        return None, None
     seq = d.get("seq") if isinstance(d, dict) else None
     if isinstance(seq, bool) or not isinstance(seq, int) or seq < 0:
-        return None
-    return seq
+        return None, None
+    return d, seq
 
 
 def _finite(x: Any) -> bool:
