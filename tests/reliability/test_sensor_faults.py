@@ -114,13 +114,9 @@ def test_a_stuck_finger_ends_the_hand_primitive_naming_it(rig):
     assert moved < STILL_M, moved
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    reason="control/primitives/grasping.py counts a stuck finger as on the object: a grasp "
-    "from READY with nothing between the fingers and F1 jammed replies success",
-    strict=False,
-)
 def test_a_stuck_finger_fails_the_grasp(rig):
+    """A grasp from READY with nothing between the fingers and F1 jammed: the other
+    two close on each other; the grasp must not call that an object."""
     stack, c, log = rig
     c.reset(object="hammer", seed=0)
     c.fault("finger_stuck", 0)
