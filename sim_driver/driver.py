@@ -279,8 +279,10 @@ class SimDriver(Driver):
         s.spread = float(qpos[self._spread_q0])
         sd = d.sensordata
         # one draw for the three strain and the six F/T noises: the same numbers, in
-        # the same order, as three scalar draws and two of three
-        noise = self.rng.normal(0.0, self._noise_scale)
+        # the same order, as three scalar draws and two of three (numpy's normal(0, s)
+        # is 0 + s * standard_normal(), the ziggurat draw)
+        noise = self._noise_scale * self.rng.standard_normal(9)
+        noise += 0.0
         # strain: torque through each distal joint, on the joint's axis (-y of the
         # site). The gauge is mounted so that a fingertip pressed onto a surface
         # (the load that closes the distal link against its servo) reads higher, as
@@ -294,7 +296,8 @@ class SimDriver(Driver):
         ft = np.round(ft * q) / q
         np.minimum(np.maximum(ft, _FT_LO, out=ft), _FT_HI, out=ft)
         self._apply_sensor_faults(strain, ft)
-        s.strain = _frozen(np.clip(np.round(strain), RAW_MIN, RAW_MAX))
+        # np.clip's counts (the clip bounds are integers; a -0.0 would read 0 either way)
+        s.strain = _frozen(np.minimum(np.maximum(np.round(strain), RAW_MIN), RAW_MAX))
         s.ft = _frozen(ft)
         self.ft.history.append(ft)
 
