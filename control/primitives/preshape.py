@@ -98,3 +98,17 @@ def auto_grasp_mode(perception: dict | None, flat_ratio: float = FLAT_RATIO) -> 
         return "pinch"
     ext = np.asarray(perception["extent"], float)
     return "envelop" if ext[2] < flat_ratio * ext[1] else "pinch"
+
+
+THIN_HEIGHT = 0.016  # m: the fingertip pad's diameter
+
+
+def thin_object(perception: dict | None, height: float = THIN_HEIGHT) -> bool:
+    """An object lower than the fingertip pad (a cellphone, a pen): a finger that
+    keeps pushing after contact wedges its edge up onto the opposite fingertips,
+    so each finger stops at contact (the paper's pinch). Measured on the
+    cellphone (tools/batch_trials.py, 6 trials): 5/6 held stopping at contact,
+    3/6 pushing; the hammer (25 mm) 6/6 pushing, 3/6 stopping."""
+    if perception is None:
+        return False
+    return bool(2 * float(np.asarray(perception["extent"], float)[2]) < height)

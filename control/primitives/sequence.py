@@ -13,7 +13,7 @@ from control.perception import grasp_station, thick_station
 from control.primitives.common import ForceFilter, Prim, finger_cmd, hold_for, move_to_pose
 from control.primitives.grasping import GraspParams, grasping
 from control.primitives.landing import LandParams, landing
-from control.primitives.preshape import auto_grasp_mode, choose_preshape, launch_pose
+from control.primitives.preshape import auto_grasp_mode, choose_preshape, launch_pose, thin_object
 from control.primitives.release import ReleaseParams, releasing
 from control.primitives.transport import LiftParams, TransportParams, lifting, transporting
 
@@ -128,6 +128,8 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
     if mode == "auto":
         mode = (raw or {}).get("grasp", {}).get("mode") or auto_grasp_mode(ctx.perception)
     grasp_p = dataclasses.replace(per["grasp"], mode=mode)
+    if p.grasp_mode == "auto" and "push_on_contact" not in ((raw or {}).get("grasp") or {}):
+        grasp_p = dataclasses.replace(grasp_p, push_on_contact=not thin_object(ctx.perception))
     metrics["grasp_mode"] = mode
     stages = [
         ("launch", lambda s: launching(ctx, per["launch"], s)),
