@@ -32,10 +32,10 @@ from hal.hand import FingerStatus
 
 @dataclass(frozen=True)
 class ReleaseParams:
-    descend_speed: float = param(0.06, 0.002, 0.1, "approach speed toward the surface, far from it [m/s]")
+    descend_speed: float = param(0.08, 0.002, 0.1, "approach speed toward the surface, far from it [m/s]")
     touch_speed: float = param(0.02, 0.001, 0.05, "approach speed near the expected contact [m/s]")
     slow_margin: float = param(0.03, 0.0, 0.3, "go slow from this far above the expected contact [m]")
-    accel: float = param(0.10, 0.005, 1.0, "ramp of the descent speed [m/s^2]")
+    accel: float = param(0.20, 0.005, 1.0, "ramp of the descent speed [m/s^2]")
     settle_s: float = param(0.4, 0.0, 3.0, "hold still before taking the reference force [s]")
     filter_hz: float = param(8.0, 0.5, 50.0, "low-pass of the wrist force while looking for contact [Hz]")
     min_payload_fraction: float = param(0.5, 0.0, 1.0, "fail unless the wrist feels this fraction of the expected weight before the release (the object was lost on the way; not checked under 0.5 N)")
@@ -65,7 +65,7 @@ class ReleaseParams:
     tip_clearance: float = param(0.002, -0.01, 0.03, "keep the lowest fingertip this far above the surface level [m]")
     k_floor: float = param(5.0, 0.0, 50.0, "gain of the tip floor [1/s]")
     floor_speed: float = param(0.04, 0.0, 0.1, "cap on the tip floor's hand speed [m/s]")
-    retreat: float = param(0.10, 0.0, 0.4, "back away this far after opening [m]")
+    retreat: float = param(0.06, 0.0, 0.4, "back away this far after opening [m]")
     retreat_speed: float = param(0.10, 0.005, 0.3, "retreat speed [m/s]")
 
 
