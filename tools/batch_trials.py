@@ -17,6 +17,7 @@ ap.add_argument("--modes", default="")
 ap.add_argument("--n", type=int, default=5)
 ap.add_argument("--start", type=int, default=0)
 ap.add_argument("--seed", type=int, default=0)
+ap.add_argument("--primitive", default="pick_and_place")
 ap.add_argument("--params", default="{}", help="pick_and_place params (JSON), e.g. '{\"grasp\": {\"f_attract\": 4}}'")
 a = ap.parse_args()
 for obj in a.objects.split(","):
@@ -29,7 +30,7 @@ for obj in a.objects.split(","):
             z0 = np.array(tr["true"]["pos"])
             t = time.time()
             params = dict(json.loads(a.params), **({"grasp_mode": mode} if mode else {}))
-            r = lb.run("pick_and_place", {"params": params})
+            r = lb.run(a.primitive, {"params": params})
             moved = lb.driver.object_pose()[0] - z0
             err = float(np.linalg.norm(moved[:2] - np.array(DEFAULT_OFFSET)[:2]))
             placed = err < PLACE_TOLERANCE_M and abs(moved[2]) < REST_TOLERANCE_M

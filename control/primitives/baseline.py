@@ -1,8 +1,15 @@
 """The geometric baseline the paper contrasts with (section 1, Fig. 3): go to the
 perceived grasp pose with the fingertips kept clear of the table, close the
 fingers by position control, lift, carry, lower to the perceived surface and
-open. No landing, no force compliance. Same pre-shape and launch pose as the
-compliant sequence, so the two differ only in the use of contact."""
+open. No landing, no force compliance. Same pre-shape as the compliant
+sequence, so the two differ only in the use of contact.
+
+The grasp pose is planned as a geometric planner would: the fingers close
+until their tips meet the perceived object's sides; the palm is placed so
+that at that closure the fingertips are at the object's mid-height (its widest
+part for a cylinder), but never nearer the table than `clearance`, at the
+closure or in the pre-shape (the planner's collision margin). A Maglite is
+then pinched at its equator; a pen, 9 mm high, above it (the paper's point)."""
 
 from __future__ import annotations
 
@@ -12,8 +19,9 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
-from control.primitives.common import Prim, all_settled, finger_cmd, move_to_pose
-from control.primitives.preshape import choose_preshape, launch_pose
+from control.primitives.common import ForceFilter, Prim, all_settled, finger_cmd, hold_for, move_to_pose
+from control.primitives.preshape import Preshape, choose_preshape, fingertip_offset, launch_pose
+from control.perception import cross_section
 from control.primitives.sequence import _need_perception
 from control.primitives.transport import LiftParams, lifting
 
@@ -27,6 +35,36 @@ class BaselineParams:
     lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")
 
 
+def planned_hover(hy: float, hz: float, pre: Preshape, clearance: float) -> float:
+    """Fingertip height above the surface in the pre-shape [m] for the planned grasp:
+    at the closure where the tips reach the object's sides (half-width `hy` [m])
+    they are at its mid-height (`hz` [m] above the surface), never lower than
+    `clearance`, nor lower than that in the pre-shape."""
+    inner_c = 2.2
+    for cand in np.arange(pre.inner, 2.2, 0.01):
+        if fingertip_offset(float(cand))[0] <= hy:
+            inner_c = float(cand)
+            break
+    _, z_c = fingertip_offset(inner_c)
+    tip_at_contact = max(hz, clearance)
+    palm = max(tip_at_contact + z_c, clearance + pre.tip_depth)  # palm above the surface
+    return palm - pre.tip_depth
+
+
+def _section(per: dict) -> tuple[float, float]:
+    """(half-width, mid-height above the surface) of the perceived object where the
+    hand grasps it (at its centre of mass), from its parts; the bounding box if none."""
+    parts = per.get("parts") or []
+    ext = np.asarray(per["extent"], float)
+    if not parts:
+        return float(ext[1]), float(ext[2])
+    w, lo, hi = cross_section(parts, float(per["com"][0]))
+    bottom = min(p_lo[2] for p_lo, _ in parts)
+    if w <= 0:
+        return float(ext[1]), float(ext[2])
+    return float(w), float((lo + hi) / 2 - bottom)
+
+
 def baseline_pick_and_place(ctx: Context, raw: dict) -> Prim:
     p = parse(BaselineParams, raw)
     _need_perception(ctx)
@@ -34,10 +72,11 @@ def baseline_pick_and_place(ctx: Context, raw: dict) -> Prim:
     per = ctx.perception
     assert per is not None
     pre = choose_preshape(per["extent"])
-    centre = per["pos"] + per["rot"] @ (0.5 * per["com"])
+    centre = per["pos"] + per["rot"] @ np.asarray(per["com"], float)
     n = per["surface_normal"]
-    # the grasp pose: as low as the planner allows, fingertips `clearance` above the table
-    pos, rot = launch_pose(centre, per["rot"], per["surface_point"], n, pre, p.clearance,
+    hy, hz = _section(per)
+    hover = planned_hover(hy, hz, pre, p.clearance)
+    pos, rot = launch_pose(centre, per["rot"], per["surface_point"], n, pre, hover,
                            current_x=ctx.robot.palm_pose().rot[:, 0])
     hand = finger_cmd((pre.inner,) * 3, pre.spread, 1.5, 1.0)
     ok = yield from move_to_pose(ctx, pos + n * 0.08, rot, speed=0.12, hand=hand, first=state, tol=0.01)
@@ -46,6 +85,13 @@ def baseline_pick_and_place(ctx: Context, raw: dict) -> Prim:
     # a planned trajectory ends where it ends: if the fingertips meet the table early
     # (perception error), the position controller stops there and the fingers close anyway
     reached = yield from move_to_pose(ctx, pos, rot, speed=0.06, timeout_s=6.0)
+    ff = ForceFilter(ctx.dt, cutoff_hz=5.0)  # the empty hand's wrist force: the lift checks the payload
+    state = yield from hold_for(0.3)
+    acc = []
+    for _ in range(50):
+        acc.append(ff.update(state, ctx.robot.ft_rotation()))
+        state = yield Action(xdot=np.zeros(6))
+    ctx.memory["f_free"] = np.mean(acc[25:], axis=0)
     state = yield Action(xdot=np.zeros(6), hand=finger_cmd((p.close_inner,) * 3, pre.spread, 1.0, p.finger_torque))
     t0 = state.robot.t
     while state.robot.t - t0 < 0.1 or not all_settled(state):
