@@ -42,7 +42,8 @@ class GraspParams:
     strain_limit: float = param(1500.0, 50.0, 2000.0, "abort above this strain change [counts]")
     force_limit: float = param(40.0, 1.0, 80.0, "abort above this tared wrist force [N]")
     timeout_s: float = param(25.0, 0.5, 120.0, "give up after this long [s]")
-    empty_fraction: float = param(0.5, 0.0, 1.0, "fail when the fingers end closer than this fraction of the perceived object's thinnest cross-section (they closed on nothing, e.g. on each other past a jammed finger); 0 = no check")
+    closed_tol: float = param(0.03, 0.0, 0.5, "fail when F3 and F1 or F2 end within this of final_inner [rad] (they closed all the way, holding nothing) while the third is jam_gap short (a jammed finger); 0 = no check")
+    jam_gap: float = param(0.5, 0.05, 2.0, "see closed_tol [rad]")
     k_hold: float = param(2.0, 0.0, 20.0, "hold the palm's position across its normal and its orientation at this gain [1/s] (0 = pure velocity: the arm may creep)")
     feedforward: bool = param(True, doc="add the fingertips' own approach rate to the hand velocity, so the tips stay on the surface as the fingers curl (an addition to the paper)")
 
@@ -160,29 +161,20 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
         hold = station_keep(robot, pos0, rot0, zp, p.k_hold, p.k_hold) if p.k_hold > 0 else np.zeros(6)
         state = yield Action(xdot=np.concatenate([v_n * zp, np.zeros(3)]) + hold, hand=cmd)
         cmd = None
-    gap, thin = _closed_gap(ctx)
-    if thin is not None and gap < p.empty_fraction * thin:
-        return Outcome(False, "grasp", f"fingers closed on nothing: F3's tip is {gap * 1000:.0f} mm from F1/F2's, "
-                       f"the object is at least {thin * 1000:.0f} mm thick", _m(sw, max_force, state))
+    inner = state.robot.hand.inner
+    closed = inner >= p.final_inner - p.closed_tol  # closed all the way: nothing stopped it
+    lagging = [i for i in (0, 1) if inner[i] < p.final_inner - p.jam_gap]
+    if p.closed_tol > 0 and closed[2] and (closed[0] or closed[1]) and lagging:
+        # F3 and a finger opposite it closed all the way (nothing between them), while the
+        # other stopped far short: it is jammed, not on an object (an object wrapped by all
+        # three, pushed up into the palm, ends with all three closed: that is a grasp)
+        i = lagging[0]
+        return Outcome(False, "grasp", f"fingers closed on nothing: F3 and F{2 - i} closed fully, "
+                       f"F{i + 1} stopped at {inner[i]:.2f} rad (jammed?)", _m(sw, max_force, state))
     ctx.memory["grasp_inner"] = state.robot.hand.inner.copy()
     ctx.memory["grasp_palm_pos"] = robot.palm_pose().pos.copy()  # the object still on the surface
     return Outcome(True, "grasp", "", _m(sw, max_force, state))
 
-
-def _closed_gap(ctx: Context) -> tuple[float, float | None]:
-    """(distance from F3's fingertip to the nearer of F1's and F2's [m], the perceived
-    object's thinnest cross-section [m] or None when no object is perceived)."""
-    tips = ctx.robot.fingertips()
-    gap = float(min(np.linalg.norm(tips[2] - tips[0]), np.linalg.norm(tips[2] - tips[1])))
-    per = ctx.perception
-    if per is None:
-        return gap, None
-    parts = per.get("parts") or []
-    widths = [2 * min(max(abs(lo[1]), abs(hi[1])), max(abs(lo[2]), abs(hi[2]))) for lo, hi in parts]
-    if not widths:
-        ext = per["extent"]
-        widths = [2 * min(float(ext[1]), float(ext[2]))]
-    return gap, float(min(widths))
 
 
 def _torques(p: GraspParams, stopped: np.ndarray) -> np.ndarray:
