@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -110,8 +111,12 @@ def main(args: argparse.Namespace) -> int:
         if not robots:
             raise SystemExit(f"eval: no robot alive behind {endpoint}")
         config["robots"] = robots
+        t0 = time.monotonic()
         res = run_all(lambda r: Client(connect=[endpoint], robot=r, connect_timeout=10.0), robots, specs,
                       Progress(len(specs)), timeout=args.timeout)
+        wall = time.monotonic() - t0
+        config["trials_wall_s"] = wall
+        config["trials_per_minute"] = 60.0 * len(res) / wall if wall > 0 else 0.0
         if args.plots:  # fetch one trial's time series before the robots go away
             pick = sorted((r for r in res if not r.baseline and r.goal_id), key=lambda r: not r.success)
             if pick:
@@ -137,6 +142,8 @@ def main(args: argparse.Namespace) -> int:
     if series_box:
         report["series"] = series_box[0]
     print(markdown(report))
+    print(f"\n{len(results)} trials on {len(config.get('robots', []))} robot(s) in "
+          f"{config.get('trials_wall_s', 0.0):.0f} s: {config.get('trials_per_minute', 0.0):.1f} trials per minute")
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1, default=_plain))
     if args.plots:

@@ -12,6 +12,9 @@ from evaluation.stats import wilson_ci
 from evaluation.trials import TrialResult
 
 
+STRAIN_LIMIT = 1500.0  # counts from the landed reference: the grasp's strain_limit default
+
+
 def summarize(results: list[TrialResult]) -> dict[str, Any]:
     ok = [r for r in results if r.success]
     n = len(results)
@@ -38,6 +41,8 @@ def summarize(results: list[TrialResult]) -> dict[str, Any]:
         "mean_placement_error_m": _mean([r.placement_error_m for r in ok]),
         "max_impact_speed_mps": _max([r.impact_speed_mps for r in ok]),
         "mean_sim_s": _mean([r.sim_s for r in results]),
+        "mean_wall_s": _mean([r.wall_s for r in results]),
+        "strain_limit_breaches": int(sum(1 for r in results if max(r.max_strain, default=0.0) >= STRAIN_LIMIT)),
     }
 
 
@@ -56,8 +61,9 @@ def build_report(results: list[TrialResult], config: dict[str, Any]) -> dict[str
 
 def markdown(report: dict[str, Any]) -> str:
     has_base = any("baseline" in o for o in report["objects"])
-    head = "| object | trials | success | 95 % CI | failures by stage | max strain F1/F2/F3 [counts] |"
-    sep = "|---|---|---|---|---|---|"
+    head = ("| object | trials | success | 95 % CI | failures by stage | max strain F1/F2/F3 [counts] "
+            "| strain-limit breaches |")
+    sep = "|---|---|---|---|---|---|---|"
     if has_base:
         head += " baseline success | baseline failures |"
         sep += "---|---|"
@@ -66,7 +72,7 @@ def markdown(report: dict[str, Any]) -> str:
         fails = ", ".join(f"{k} {v}" for k, v in sorted(o["failures_by_stage"].items())) or "-"
         row = (f"| {o['name']} | {o['trials']} | {100 * o['success_rate']:.0f} % | "
                f"{100 * o['ci95'][0]:.0f}-{100 * o['ci95'][1]:.0f} % | {fails} | "
-               f"{'/'.join(f'{x:.0f}' for x in o['max_strain'])} |")
+               f"{'/'.join(f'{x:.0f}' for x in o['max_strain'])} | {o.get('strain_limit_breaches', 0)} |")
         if has_base:
             b = o.get("baseline")
             if b:

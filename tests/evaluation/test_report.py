@@ -47,6 +47,9 @@ def test_report_has_every_field_and_counts_failures_by_stage():
     assert o["failures_by_stage"] == {"grasp": 1, "lift": 1}
     assert o["max_strain"] == [10, 500, 30]
     assert o["baseline"]["trials"] == 2 and o["baseline"]["successes"] == 1
+    assert o["strain_limit_breaches"] == 0
+    over = build_report([_r("pen", 0, False, "grasp", strain=(5, 1500, 1))], {})["objects"][0]
+    assert over["strain_limit_breaches"] == 1  # at the grasp's limit counts as a breach
     json.dumps(rep)  # serialisable
     md = markdown(rep)
     assert "| pen | 3 | 33 % |" in md and "baseline" in md
