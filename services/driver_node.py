@@ -158,7 +158,8 @@ class DriverNode:
         self.wake = threading.Event()
         self._lock = threading.Lock()
         self._newest: CommandMsg | None = None  # newest decoded command
-        self._pending: list[tuple[bytes, dict[str, Any] | None]] = []  # received (and unpacked), not yet decoded
+        # received: decoded (a command or its error), or bytes the loop decodes
+        self._pending: list[CommandMsg | MessageError | bytes] = []
         self._newest_seq = -1
         self.conflicts = 0
         self.superseded = 0
@@ -188,17 +189,25 @@ class DriverNode:
         self._on_command_bytes(sample.payload.to_bytes())
 
     def _on_command_bytes(self, raw: bytes) -> None:
-        """Queue the bytes of every command (the loop decodes them: a short
-        callback, no GIL contention with the tick; each bad one is counted)."""
+        """Queue every command, decoded here: it normally arrives while the loop
+        waits, so the decode is off the tick's critical path (a late one contends
+        for the GIL with a tick, briefly). A flood is dropped undecoded; a bad
+        command is counted by the loop, in arrival order."""
         t = time.monotonic()
         body, seq = _peek(raw)
+        item: CommandMsg | MessageError | None = None
+        if body is not None and len(self._pending) < MAX_PENDING:
+            try:
+                item = command_from_map(body)
+            except MessageError as exc:
+                item = exc
         with self._lock:
             if len(self._pending) >= MAX_PENDING:  # a flood: drop without decoding
                 self.dropped += 1
                 self.last_drop = f"command flood: more than {MAX_PENDING} commands in one tick"
                 return
             if seq is None:
-                self._pending.append((raw, None))  # decoded by the loop for its error message
+                self._pending.append(raw)  # decoded by the loop for its error message
                 return
             self.received += 1
             if seq > self._published:
@@ -212,19 +221,23 @@ class DriverNode:
                 i = seq % self._ring
                 if self._pub_seq[i] == seq:
                     self.latency.add(t - self._pub_t[i])
-            self._pending.append((raw, body))
+            self._pending.append(raw if item is None else item)
         self.wake.set()
 
     def _take_command(self) -> CommandMsg | None:
         """The newest valid command; a bad one is dropped and counted, never applied."""
         with self._lock:
             pending, self._pending = self._pending, []
-        for raw, body in pending:
-            try:
-                cmd = decode_command(raw) if body is None else command_from_map(body)
-            except MessageError as exc:
-                self._count_drop(exc)
+        for item in pending:
+            if isinstance(item, bytes):
+                try:
+                    item = decode_command(item)
+                except MessageError as exc:
+                    item = exc
+            if isinstance(item, MessageError):
+                self._count_drop(item)
                 continue
+            cmd = item
             if self._newest is not None and cmd.seq < self._newest.seq:
                 self.superseded += 1  # arrived after a newer one
                 continue
