@@ -109,7 +109,8 @@ def stage_params(raw: dict) -> tuple[PickPlaceParams, dict]:
     p = parse(PickPlaceParams, own)
     per = {}
     for name, cls in STAGE_PARAMS.items():
-        sub = dict(raw.get(name) or {}) if isinstance(raw.get(name), dict) else raw.get(name)
+        sub = raw.get(name)
+        sub = {} if sub is None else (dict(sub) if isinstance(sub, dict) else sub)
         if name == "lift" and isinstance(sub, dict):
             sub.setdefault("height", p.lift_height)
         elif name == "transport" and isinstance(sub, dict):

@@ -1,0 +1,37 @@
+"""pick_and_place's per-stage parameters: parsed into each stage's dataclass,
+and refused with the field's full name when wrong."""
+
+import pytest
+
+from control.params import ParamError
+from control.primitives.sequence import stage_params
+
+
+def test_stage_maps_reach_their_stages():
+    p, per = stage_params({"grasp_mode": "envelop", "lift_height": 0.1,
+                           "grasp": {"f_attract": 4.0}, "release": {"touch_speed": 0.01}})
+    assert p.grasp_mode == "envelop"
+    assert per["grasp"].f_attract == 4.0
+    assert per["release"].touch_speed == 0.01
+    assert per["lift"].height == 0.1  # the top-level lift_height still sets the lift
+
+
+def test_defaults_are_auto():
+    p, per = stage_params({})
+    assert p.grasp_mode == "auto"
+    assert per["launch"].cup_spread == 0.5
+
+
+@pytest.mark.parametrize("raw, where", [
+    ({"grasp": {"f_attract": "x"}}, "params.grasp.f_attract"),
+    ({"grasp": {"f_attract": float("nan")}}, "params.grasp.f_attract"),
+    ({"release": {"touch_speed": 5.0}}, "params.release.touch_speed"),
+    ({"lift": {"nope": 1}}, "params.lift"),
+    ({"grasp": [1, 2]}, "params.grasp"),
+    ({"stages": {}}, "params"),
+    ({"grasp_mode": "squeeze"}, "params.grasp_mode"),
+])
+def test_bad_stage_params_name_the_field(raw, where):
+    with pytest.raises(ParamError) as exc:
+        stage_params(raw)
+    assert where in str(exc.value)
