@@ -86,7 +86,7 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
 
 @dataclass(frozen=True)
 class PickPlaceParams:
-    grasp_mode: str = param("auto", choices=("auto", "pinch", "envelop"), doc="grasp used; auto = chosen from the perceived object's shape and weight (control/primitives/preshape.py: auto_grasp_mode)")
+    grasp_mode: str = param("auto", choices=("auto", "pinch", "envelop"), doc="grasp used; auto = chosen from the perceived object's shape (control/primitives/preshape.py: auto_grasp_mode, thin_object)")
     destination: tuple = param((0.0, 0.0, 0.0), -2.0, 2.0, "palm position to carry to; all zero = offset", size=3)
     offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "carry by this when destination is zero [m]", size=3)
     lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")
@@ -120,18 +120,25 @@ def stage_params(raw: dict) -> tuple[PickPlaceParams, dict]:
     return p, per
 
 
+def _grasp_choice(ctx: Context, p: PickPlaceParams, g: GraspParams, given: dict) -> GraspParams:
+    """The grasp's mode and push_on_contact: as asked, or with grasp_mode auto chosen
+    from the perceived shape where the request's grasp map does not set them."""
+    if p.grasp_mode != "auto":
+        return dataclasses.replace(g, mode=p.grasp_mode)
+    if "mode" not in given:
+        g = dataclasses.replace(g, mode=auto_grasp_mode(ctx.perception))
+    if "push_on_contact" not in given:
+        g = dataclasses.replace(g, push_on_contact=not thin_object(ctx.perception))
+    return g
+
+
 def pick_and_place(ctx: Context, raw: dict) -> Prim:
     p, per = stage_params(raw)
     _need_perception(ctx)
     state = yield Action()
     metrics: dict = {"stages": {}}
-    mode = p.grasp_mode
-    if mode == "auto":
-        mode = (raw or {}).get("grasp", {}).get("mode") or auto_grasp_mode(ctx.perception)
-    grasp_p = dataclasses.replace(per["grasp"], mode=mode)
-    if p.grasp_mode == "auto" and "push_on_contact" not in ((raw or {}).get("grasp") or {}):
-        grasp_p = dataclasses.replace(grasp_p, push_on_contact=not thin_object(ctx.perception))
-    metrics["grasp_mode"] = mode
+    grasp_p = _grasp_choice(ctx, p, per["grasp"], (raw or {}).get("grasp") or {})
+    metrics["grasp_mode"] = grasp_p.mode
     stages = [
         ("launch", lambda s: launching(ctx, per["launch"], s)),
         ("land", lambda s: landing(ctx, per["land"], s)),
