@@ -118,13 +118,21 @@ def main(args: argparse.Namespace) -> int:
         config["trials_wall_s"] = wall
         config["trials_per_minute"] = 60.0 * len(res) / wall if wall > 0 else 0.0
         if args.plots:  # fetch one trial's time series before the robots go away
-            pick = sorted((r for r in res if not r.baseline and r.goal_id), key=lambda r: not r.success)
-            if pick:
-                with Client(connect=[endpoint], robot=pick[0].robot, connect_timeout=10.0) as c:
+            # a controller keeps its newest 20 goals: take one of the last trials run,
+            # a success if there is one
+            order = {(s.name, s.index, s.baseline): i for i, s in enumerate(specs)}
+            recent = sorted((r for r in res if not r.baseline and r.goal_id),
+                            key=lambda r: -order.get((r.name, r.index, r.baseline), 0))[:6]
+            last_exc: Exception | None = None
+            for r in sorted(recent, key=lambda r: not r.success):
+                with Client(connect=[endpoint], robot=r.robot, connect_timeout=10.0) as c:
                     try:
-                        series_box.append(c.series(pick[0].goal_id).get("series", {}))
+                        series_box.append(c.series(r.goal_id).get("series", {}))
+                        break
                     except Exception as exc:
-                        print(f"eval: could not fetch the time series: {exc}", file=sys.stderr)
+                        last_exc = exc
+            if not series_box and last_exc is not None:
+                print(f"eval: could not fetch the time series: {last_exc}", file=sys.stderr)
         return res
 
     series_box: list = []
