@@ -20,6 +20,7 @@ import platform
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -30,7 +31,7 @@ from services.driver_core import CoreConfig, DriverCore  # noqa: E402
 from sim_driver.driver import SimDriver  # noqa: E402
 
 
-def run(object_name: str, seed: int, primitive: str = "pick_and_place") -> dict:
+def run(object_name: str, seed: int, primitive: str = "pick_and_place") -> dict[str, Any]:
     d = SimDriver(object=object_name)
     d.configure()
     core = DriverCore(d, CoreConfig(clock="lockstep"))
