@@ -10,6 +10,7 @@ import numpy as np
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
 from control.perception import grasp_station, thick_station
+from control.osc import pose_error
 from control.primitives.common import ForceFilter, Prim, finger_cmd, hold_for, move_to_pose
 from control.primitives.grasping import GraspParams, grasping
 from control.primitives.landing import LandParams, landing
@@ -24,6 +25,9 @@ class LaunchParams:
     speed: float = param(0.16, 0.01, 0.5, "approach speed [m/s]")
     com_bias: float = param(1.0, 0.0, 1.0, "centre the hand this far from the object origin toward its centre of mass")
     position_margin: float = param(0.03, 0.0, 0.1, "perception error the pre-shape must cage [m]")
+    settle_timeout_s: float = param(6.0, 0.5, 60.0, "time to settle at the hover pose to 4 mm / 0.01 rad [s]")
+    near_enough_m: float = param(0.015, 0.0, 0.05, "after that, go on to the landing if within this of the hover pose [m]")
+    near_enough_rad: float = param(0.04, 0.0, 0.2, "and within this of its orientation [rad]")
     cup_spread: float = param(0.5, 0.0, 1.0, "spread of the cup pre-shape [rad]: F1 and F2 this far apart along the long axis resist the object pitching in the grasp (0.5 against 0.25, 4 trials each: Maglite placed 0.8-3.5 cm off against 2.8-4.7 cm, hammer 3/4 against 1/4)")
     station: bool = param(False, doc="centre the hand along the long axis at a station chosen from the perceived parts (nearest the centre of mass where no part wider than the one under the hand is in the fingers' way: off a hammer's head); False = at the centre of mass. Off by default: on the hammer the off-centre pinch pivots, the head hangs and touches first at release and the hammer falls over (6/0/0 on seeds 0-5 against 4/3/1 at the centre of mass)")
     station_margin: float = param(0.01, 0.0, 0.1, "perception error along the long axis the station keeps clear of protruding parts [m]")
@@ -68,8 +72,15 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
     # up and over first, then down to the hover pose, so the fingers do not sweep the object
     above = pos + per["surface_normal"] * 0.08
     ok = yield from move_to_pose(ctx, above, rot, speed=p.speed, hand=hand, first=state, tol=0.01)
+    residual = None
     if ok:
-        ok = yield from move_to_pose(ctx, pos, rot, speed=p.speed / 2, ang_tol=0.01)
+        ok = yield from move_to_pose(ctx, pos, rot, speed=p.speed / 2, ang_tol=0.01, timeout_s=p.settle_timeout_s)
+        if not ok:  # not settled to the fine tolerance (e.g. a finger resting on the object):
+            # near enough is enough, the compliant landing takes up the rest
+            pose = ctx.robot.palm_pose()
+            e = pose_error(pose.pos, pose.rot, pos, rot)
+            residual = float(np.linalg.norm(e[:3]))
+            ok = residual < p.near_enough_m and float(np.linalg.norm(e[3:])) < p.near_enough_rad
     ctx.memory["preshape"] = pre
     if ok:  # hold still, then take the free-hand wrist force as the payload reference
         ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
@@ -81,7 +92,10 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
         ctx.memory["f_free"] = np.mean(acc[25:], axis=0)
     if not ok:
         return Outcome(False, "launch", "could not reach the launch pose", {})
-    return Outcome(True, "launch", "", {"preshape": pre.kind, "preshape_inner": pre.inner})
+    out = {"preshape": pre.kind, "preshape_inner": pre.inner}
+    if residual is not None:
+        out["launch_residual_m"] = residual
+    return Outcome(True, "launch", "", out)
 
 
 @dataclass(frozen=True)
