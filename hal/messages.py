@@ -211,7 +211,17 @@ def decode_state(payload: bytes) -> StateMsg:
         ) from None
     strain = as_ints(field_of(hand, "strain", "state.hand"), "state.hand.strain", RAW_MIN, RAW_MAX)
     status = as_ints(field_of(hand, "status", "state.hand"), "state.hand.status", 0, 3)
-    robot = RobotState(
+    try:
+        robot = _robot_state(d, arm, hand, ft, strain, status)
+    except MessageError:
+        raise
+    except (TypeError, ValueError) as exc:  # a HAL type refused a field (length, type)
+        raise MessageError(f"state.hand: {exc}") from None
+    return _state_msg(d, mode, robot)
+
+
+def _robot_state(d: dict, arm: dict, hand: dict, ft: dict, strain: Any, status: Any) -> RobotState:
+    return RobotState(
         t=as_float(field_of(d, "t", "state"), "state.t"),
         arm=ArmState(
             q=as_vector(field_of(arm, "q", "state.arm"), N_JOINTS, "state.arm.q"),
@@ -231,6 +241,9 @@ def decode_state(payload: bytes) -> StateMsg:
             torque=as_vector(field_of(ft, "torque", "state.ft"), 3, "state.ft.torque"),
         ),
     )
+
+
+def _state_msg(d: dict, mode: Any, robot: RobotState) -> StateMsg:
     return StateMsg(
         seq=as_int(field_of(d, "seq", "state"), "state.seq", 0),
         mode=mode,
