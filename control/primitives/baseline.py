@@ -19,7 +19,7 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
-from control.primitives.common import ForceFilter, Prim, all_settled, finger_cmd, hold_for, move_to_pose
+from control.primitives.common import Prim, all_settled, finger_cmd, measure_free_force, move_to_pose
 from control.primitives.preshape import Preshape, choose_preshape, fingertip_offset, launch_pose
 from control.perception import cross_section
 from control.primitives.sequence import _need_perception
@@ -85,13 +85,7 @@ def baseline_pick_and_place(ctx: Context, raw: dict) -> Prim:
     # a planned trajectory ends where it ends: if the fingertips meet the table early
     # (perception error), the position controller stops there and the fingers close anyway
     reached = yield from move_to_pose(ctx, pos, rot, speed=0.06, timeout_s=6.0)
-    ff = ForceFilter(ctx.dt, cutoff_hz=5.0)  # the empty hand's wrist force: the lift checks the payload
-    state = yield from hold_for(0.3)
-    acc = []
-    for _ in range(50):
-        acc.append(ff.update(state, ctx.robot.ft_rotation()))
-        state = yield Action(xdot=np.zeros(6))
-    ctx.memory["f_free"] = np.mean(acc[25:], axis=0)
+    state = yield from measure_free_force(ctx)  # the lift checks the payload against it
     state = yield Action(xdot=np.zeros(6), hand=finger_cmd((p.close_inner,) * 3, pre.spread, 1.0, p.finger_torque))
     t0 = state.robot.t
     while state.robot.t - t0 < 0.1 or not all_settled(state):

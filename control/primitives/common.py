@@ -195,6 +195,19 @@ def hold_for(seconds: float, hand: HandCommand | None = None,
     return state
 
 
+def measure_free_force(ctx: Context) -> Generator[Action, StateMsg, StateMsg]:
+    """Hold still, then store the empty hand's wrist force (base frame) in
+    ctx.memory["f_free"]: the reference the lift and the release weigh the payload by."""
+    ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
+    state = yield from hold_for(0.3)
+    acc = []
+    for _ in range(50):
+        acc.append(ff.update(state, ctx.robot.ft_rotation()))
+        state = yield Action(xdot=np.zeros(6))
+    ctx.memory["f_free"] = np.mean(acc[25:], axis=0)
+    return state
+
+
 def summary(values: np.ndarray) -> list[float]:
     return [float(x) for x in np.asarray(values).ravel()]
 

@@ -11,7 +11,7 @@ from control.engine import Action, Context, Outcome
 from control.params import param, parse
 from control.perception import grasp_station, thick_station
 from control.osc import pose_error
-from control.primitives.common import ForceFilter, Prim, finger_cmd, hold_for, move_to_pose
+from control.primitives.common import Prim, finger_cmd, measure_free_force, move_to_pose
 from control.primitives.grasping import GraspParams, grasping
 from control.primitives.landing import LandParams, landing
 from control.primitives.preshape import auto_grasp_mode, choose_preshape, launch_pose, thin_object
@@ -83,13 +83,7 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
             ok = residual < p.near_enough_m and float(np.linalg.norm(e[3:])) < p.near_enough_rad
     ctx.memory["preshape"] = pre
     if ok:  # hold still, then take the free-hand wrist force as the payload reference
-        ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
-        state = yield from hold_for(0.3)
-        acc = []
-        for _ in range(50):
-            acc.append(ff.update(state, ctx.robot.ft_rotation()))
-            state = yield Action(xdot=np.zeros(6))
-        ctx.memory["f_free"] = np.mean(acc[25:], axis=0)
+        state = yield from measure_free_force(ctx)
     if not ok:
         return Outcome(False, "launch", "could not reach the launch pose", {})
     out = {"preshape": pre.kind, "preshape_inner": pre.inner}
