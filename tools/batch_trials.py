@@ -17,6 +17,7 @@ ap.add_argument("--modes", default="")
 ap.add_argument("--n", type=int, default=5)
 ap.add_argument("--start", type=int, default=0)
 ap.add_argument("--seed", type=int, default=0)
+ap.add_argument("--indices", default="", help="comma-separated trial indices instead of --start/--n")
 ap.add_argument("--primitive", default="pick_and_place")
 ap.add_argument("--params", default="{}", help="pick_and_place params (JSON), e.g. '{\"grasp\": {\"f_attract\": 4}}'")
 a = ap.parse_args()
@@ -24,7 +25,8 @@ for obj in a.objects.split(","):
     lb = Loopback(SimDriver(object=obj), Engine())
     for mode in (a.modes.split(",") if a.modes else [None]):
         ok = 0
-        for i in range(a.start, a.start + a.n):
+        indices = [int(x) for x in a.indices.split(",")] if a.indices else range(a.start, a.start + a.n)
+        for i in indices:
             seed = trial_seed(a.seed, obj, i)
             tr = lb.reset(object=obj, seed=seed)
             z0 = np.array(tr["true"]["pos"])
@@ -40,4 +42,4 @@ for obj in a.objects.split(","):
             print(f"{obj:12s} {mode or '-':8s} {i:3d} {'OK ' if good else 'BAD'} {r['stage']:9s} "
                   f"err {err:.3f} dz {moved[2]:+.3f} sim {r['duration_s']:.1f} wall {time.time() - t:.1f} "
                   f"strain {np.max(r['metrics'].get('max_strain_delta', [0])):.0f} {r['reason'][:70]}", flush=True)
-        print(f"== {obj} {mode}: {ok}/{a.n}", flush=True)
+        print(f"== {obj} {mode}: {ok}/{len(indices)}", flush=True)

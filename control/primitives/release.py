@@ -57,7 +57,9 @@ class ReleaseParams:
     max_speed: float = param(0.03, 0.001, 0.1, "cap on the compliant hand speed while opening [m/s]")
     open_inner: float = param(0.7, 0.0, 2.0, "inner angle to open to [rad]")
     waypoints: float = param(6, 1, 50, "opening waypoints")
-    finger_speed: float = param(0.8, 0.05, 2.5, "opening speed [rad/s]")
+    finger_speed: float = param(0.4, 0.05, 2.5, "opening speed while the fingers hand the object over to the surface (the first hand_over of the opening) [rad/s] (0.4 against 0.8: Maglite 20/20 against 11/20 in-process, seeds 0-19; a fast opening shoves a heavy round object out of the fingers and it rolls)")
+    hand_over: float = param(0.8, 0.0, 3.0, "open this far at finger_speed, the rest at after_speed [rad]")
+    after_speed: float = param(0.8, 0.05, 2.5, "opening speed once the object is handed over [rad/s]")
     finger_torque: float = param(1.0, 0.1, 1.8, "finger torque limit while opening [N m]")
     k_hold: float = param(4.0, 0.0, 20.0, "hold the palm's position across the normal and its orientation at this gain [1/s] (0 = pure velocity, the arm may creep)")
     feedforward: bool = param(False, doc="raise the hand at the rate the opening fingertips reach down (the counterpart of the grasp's feedforward; an addition to the paper), so they do not dig into the surface and shove the hand and the object")
@@ -175,7 +177,11 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
     n_wp = int(p.waypoints)
     wps = [start_inner + (p.open_inner - start_inner) * (k + 1) / n_wp for k in range(n_wp)]
     wp = 0
-    cmd = finger_cmd(np.maximum(wps[0], 0.0), spread, p.finger_speed, p.finger_torque)
+    def opening(k: int):  # noqa: ANN202
+        speed = p.finger_speed if float(np.max(start_inner - wps[k])) <= p.hand_over + 1e-9 else p.after_speed
+        return finger_cmd(np.maximum(wps[k], 0.0), spread, speed, p.finger_torque)
+
+    cmd = opening(0)
     t0 = state.robot.t
     phases["press_s"] = t0 - t1
     level = ctx.memory.get("surface_level")  # the surface along n, found by the landing
@@ -200,7 +206,7 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
             wp += 1  # every finger at its waypoint: the next one (synchronised opening)
             if wp >= n_wp:
                 break
-            cmd = finger_cmd(np.maximum(wps[wp], 0.0), spread, p.finger_speed, p.finger_torque)
+            cmd = opening(wp)
         if state.robot.t - t0 > 10.0:
             break
         ctx.record(t=state.robot.t, stage="release", f_n=f_d, v_n=v_n, inner=h.inner)
