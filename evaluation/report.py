@@ -11,7 +11,6 @@ import numpy as np
 from evaluation.stats import wilson_ci
 from evaluation.trials import TrialResult
 
-
 STRAIN_LIMIT = 1500.0  # counts from the landed reference: the grasp's strain_limit default
 
 

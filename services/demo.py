@@ -59,7 +59,7 @@ def main(
             if primitive == "pick_and_place":
                 # scored from the simulator's truth, which the controller never saw
                 after = c.object_pose()
-                moved = [a - b for a, b in zip(after["pos"], trial["true"]["pos"])]
+                moved = [a - b for a, b in zip(after["pos"], trial["true"]["pos"], strict=True)]
                 offset = (params or {}).get("offset", [0.0, 0.12, 0.0])
                 err = ((moved[0] - offset[0]) ** 2 + (moved[1] - offset[1]) ** 2) ** 0.5
                 placed = err < 0.05 and abs(moved[2]) < 0.02

@@ -125,8 +125,8 @@ def cli(argv: list[str] | None = None) -> int:
 def read(path: str | Path) -> dict[str, list[tuple[int, dict[str, Any]]]]:
     """Every message by topic as (log_time ns, decoded JSON), from a finished or a
     crashed recording."""
-    from mcap.stream_reader import StreamReader
     from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
 
     out: dict[str, list[tuple[int, dict[str, Any]]]] = {}
     channels: dict[int, str] = {}

@@ -7,7 +7,7 @@ lb = Loopback(SimDriver(object=obj), Engine())
 tr = lb.reset(object=obj, seed=seed)
 print('true', np.round(tr['true']['pos'],3), 'perc', np.round(tr['perceived']['pos'],3))
 d=lb.driver
-def world(): 
+def world():
     p,q = d.object_pose(); return p
 for name in ['launch','land','grasp','lift']:
     r = lb.run(name, {"params": {"mode": mode}} if name=='grasp' else {}); print(name, r['success'], r['reason'], {k:v for k,v in r['metrics'].items() if k!='stages'})

@@ -1,4 +1,4 @@
-import sys, json, numpy as np, time
+import sys, numpy as np, time
 from sim_driver.driver import SimDriver
 from sim_driver.loopback import Loopback
 from control.engine import Engine

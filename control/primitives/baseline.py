@@ -19,9 +19,9 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
+from control.perception import cross_section
 from control.primitives.common import Prim, all_settled, finger_cmd, measure_free_force, move_to_pose
 from control.primitives.preshape import Preshape, choose_preshape, fingertip_offset, launch_pose
-from control.perception import cross_section
 from control.primitives.sequence import _need_perception
 from control.primitives.transport import LiftParams, lifting
 

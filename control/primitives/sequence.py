@@ -8,9 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from control.engine import Action, Context, Outcome
+from control.osc import pose_error
 from control.params import param, parse
 from control.perception import grasp_station, thick_station
-from control.osc import pose_error
 from control.primitives.common import Prim, finger_cmd, measure_free_force, move_to_pose
 from control.primitives.grasping import GraspParams, grasping
 from control.primitives.landing import LandParams, landing

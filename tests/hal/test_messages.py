@@ -96,18 +96,13 @@ def test_json_requests_get_json_replies_and_nan_is_refused():
 def test_wrong_length_hand_fields_are_message_errors():
     """A HAL type refusing a field surfaces as a field-named MessageError, so the
     controller counts the state as bad instead of crashing on a TypeError."""
-    import msgpack
-    import pytest as _pytest
-
-    from hal.errors import MessageError as _ME
-    from hal.messages import Mode as _Mode, StateMsg as _SM, decode_state as _dec, encode_state as _enc
     from sim_driver.driver import SimDriver
 
     d = SimDriver(object="pen")
     d.configure()
-    raw = _enc(_SM(1, _Mode.IDLE, d.read()))
+    raw = encode_state(StateMsg(1, Mode.IDLE, d.read()))
     for key, bad in (("strain", [1, 2]), ("status", [0]), ("breakaway", [True])):
         m = msgpack.unpackb(raw)
         m["hand"][key] = bad
-        with _pytest.raises(_ME, match=key):
-            _dec(msgpack.packb(m))
+        with pytest.raises(MessageError, match=key):
+            decode_state(msgpack.packb(m))

@@ -126,5 +126,6 @@ def test_a_stuck_finger_fails_the_grasp(rig):
     finally:
         c.fault("finger_stuck", None)
     reply = goal.reply or goal.error.body
-    figure("stuck finger (grasp, nothing to grasp)", f"success {reply.get('success')}: {reply.get('reason')!r} {reply.get('metrics', {}).get('final_inner')}")
+    figure("stuck finger (grasp, nothing to grasp)",
+           f"success {reply.get('success')}: {reply.get('reason')!r} {reply.get('metrics', {}).get('final_inner')}")
     assert reply.get("success") is False, reply
