@@ -115,6 +115,9 @@ def main(args: argparse.Namespace) -> int:
         res = run_all(lambda r: Client(connect=[endpoint], robot=r, connect_timeout=10.0), robots, specs,
                       Progress(len(specs)), timeout=args.timeout)
         wall = time.monotonic() - t0
+        if len(res) < len(specs):
+            config["interrupted"] = True
+            print(f"eval: interrupted after {len(res)} of {len(specs)} trials; reporting those", file=sys.stderr)
         config["trials_wall_s"] = wall
         config["trials_per_minute"] = 60.0 * len(res) / wall if wall > 0 else 0.0
         if args.plots:  # fetch one trial's time series before the robots go away

@@ -88,10 +88,12 @@ def run_all(make_client: Callable[[str], Any], robots: Sequence[str], specs: Seq
     lock = threading.Lock()
     errors: list[str] = []
 
+    stop = threading.Event()
+
     def worker(robot: str) -> None:
         client = make_client(robot)
         try:
-            while True:
+            while not stop.is_set():
                 try:
                     spec = work.get_nowait()
                 except queue.Empty:
@@ -117,8 +119,22 @@ def run_all(make_client: Callable[[str], Any], robots: Sequence[str], specs: Seq
     threads = [threading.Thread(target=worker, args=(r,), daemon=True) for r in robots]
     for t in threads:
         t.start()
-    for t in threads:
-        t.join()
-    if not work.empty():
+    try:
+        _join(threads)
+    except KeyboardInterrupt:  # keep what is done: finish the trials in flight, start no more
+        stop.set()
+        print(f"\neval: interrupted: finishing the {sum(t.is_alive() for t in threads)} trial(s) in flight "
+              "(Ctrl-C again to abandon them)", file=sys.stderr)
+        try:
+            _join(threads)
+        except KeyboardInterrupt:
+            pass
+    if not work.empty() and not stop.is_set():
         raise RuntimeError(f"{work.qsize()} trials left undone; robots failed: {errors}")
     return sorted(results, key=lambda r: (r.name, r.index, r.baseline))
+
+
+def _join(threads: Sequence[threading.Thread]) -> None:
+    for t in threads:
+        while t.is_alive():
+            t.join(0.2)  # in short waits, so Ctrl-C reaches the main thread at once

@@ -78,3 +78,36 @@ def test_two_workers_give_the_same_results_as_one(one_worker, tmp_path):
     assert sorted(two["config"]["robots"]) == ["wam0", "wam1"]
     assert {t["robot"] for t in two["trials"]} == {"wam0", "wam1"}  # the work was shared
     assert sorted(map(_key, two["trials"])) == sorted(map(_key, report["trials"]))
+
+
+def test_ctrl_c_keeps_the_trials_done(tmp_path):
+    """Interrupting a long run loses nothing finished: the trials in flight end,
+    no more start, the report (marked interrupted) is written, every process exits."""
+    import signal
+    import time
+
+    out = tmp_path / "report.json"
+    log = tmp_path / "stderr.txt"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    with log.open("wb") as err:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "services.cli", "eval", "--json", str(out), "--object", "pipe",
+             "--trials", "6", "--seed", "5", "--baseline"],
+            stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT, env=env)
+        deadline = time.monotonic() + 300
+        while b"1/12 trials" not in log.read_bytes() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)  # the progress bar
+        assert b"1/12 trials" in log.read_bytes(), log.read_text(errors="replace")[-2000:]
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            raise
+    text = log.read_text(errors="replace")
+    assert proc.returncode == 0, text[-3000:]
+    report = json.loads(out.read_text())
+    assert report["config"].get("interrupted") is True
+    done = len(report["trials"])
+    assert 1 <= done < 12, done
+    assert "interrupted" in text
