@@ -135,6 +135,9 @@ class ControllerNode:
         self.step_errors = 0
         self.states = 0
         self.skipped = 0  # states never stepped because a newer one was waiting
+        self.repeats = 0  # states received again (lockstep re-sends), answered from the cache
+        self._last_state_raw = b""
+        self._last_cmd: bytes | None = None
         self.step_time = Percentiles()  # decode + step + encode + put [s]
         self.gap = Percentiles()  # between state arrivals [s]
         self.perception_msg: dict[str, Any] | None = None
@@ -161,8 +164,20 @@ class ControllerNode:
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         t = time.monotonic()
+        raw = sample.payload.to_bytes()
+        if raw == self._last_state_raw and self._last_cmd is not None:
+            # the same state again (lockstep: the driver asks again when its state or our
+            # command was lost): answer with the command already computed, so the engine
+            # steps exactly once per state and a lockstep run stays deterministic
+            self.repeats += 1
+            self.last_state_at = t
+            try:
+                self.cmd_pub.put(self._last_cmd)
+            except zenoh.ZError:
+                pass
+            return
         try:
-            state = decode_state(sample.payload.to_bytes())
+            state = decode_state(raw)
         except MessageError as exc:
             self.bad_states += 1
             if self.bad_states < 5:
@@ -180,8 +195,9 @@ class ControllerNode:
             log.exception("engine.step failed")
             self._abort(f"controller error: {type(exc).__name__}: {exc}")
             return
+        self._last_cmd, self._last_state_raw = encode_command(cmd), raw
         try:
-            self.cmd_pub.put(encode_command(cmd))
+            self.cmd_pub.put(self._last_cmd)
         except zenoh.ZError:  # the session is closing
             return
         if self.last_state_at:
@@ -344,6 +360,7 @@ class ControllerNode:
             "busy": self.engine.busy,
             "states": self.states,
             "skipped": self.skipped,
+            "repeats": self.repeats,
             "bad_states": self.bad_states,
             "step_errors": self.step_errors,
             "driver_mode": None if s is None else s.mode.value,

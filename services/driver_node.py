@@ -83,6 +83,8 @@ class DriverNodeConfig:
         clock: ``realtime`` (wall-clock ticks) or ``lockstep`` (wait for each command).
         watchdog_ms: longest time without a fresh command while ACTIVE [ms].
         lockstep_wait_s: longest wait for the command answering a state (lockstep) [s].
+        lockstep_resend_s: re-publish the state after this long without its command
+            (lockstep; a state or command dropped under load would stall the pair) [s].
         force_limit_n: wrist force magnitude that forces HOLD [N].
         position_tolerance: joint range overshoot that forces HOLD [rad].
         supervised: HOLD, then exit, when the parent supervisor disappears.
@@ -97,6 +99,7 @@ class DriverNodeConfig:
     clock: str = "realtime"
     watchdog_ms: float = 10.0
     lockstep_wait_s: float = 2.0
+    lockstep_resend_s: float = 0.05
     force_limit_n: float = 80.0
     position_tolerance: float = 0.05
     supervised: bool = False
@@ -117,6 +120,7 @@ class DriverNodeConfig:
         for name, lo, hi in (
             ("watchdog_ms", 1.0, 10_000.0),
             ("lockstep_wait_s", 0.001, 60.0),
+            ("lockstep_resend_s", 0.001, 60.0),
             ("force_limit_n", 1.0, 10_000.0),
             ("position_tolerance", 0.0, 1.0),
             ("orphan_grace_s", 0.0, 60.0),
@@ -162,6 +166,8 @@ class DriverNode:
         self._pending: list[CommandMsg | MessageError | bytes] = []
         self._newest_seq = -1
         self.conflicts = 0
+        self.duplicates = 0
+        self._newest_raw = b""
         self.superseded = 0
         self._published = -1  # seq of the last state published
         self.received = 0  # commands with a readable seq
@@ -170,6 +176,8 @@ class DriverNode:
         self.last_drop = ""
         self.overruns = 0
         self.lockstep_missed = 0
+        self.lockstep_resent = 0
+        self._last_payload = b""
         self.latency = Percentiles()  # state publish -> command arrival [s]
         self.tick_time = Percentiles()  # one tick's work [s]
         self._ring = 4096
@@ -216,8 +224,11 @@ class DriverNode:
                     f"command.seq {seq} answers no published state (last {self._published})"
                 )
                 return
+            if seq == self._newest_seq and raw == self._newest_raw:
+                self.duplicates += 1  # the controller answering a re-sent state again: not a second writer
+                return
             if seq > self._newest_seq:
-                self._newest_seq = seq
+                self._newest_seq, self._newest_raw = seq, raw
                 i = seq % self._ring
                 if self._pub_seq[i] == seq:
                     self.latency.add(t - self._pub_t[i])
@@ -528,6 +539,7 @@ class DriverNode:
         i = state.seq % self._ring
         self._published = state.seq
         self._pub_seq[i], self._pub_t[i] = state.seq, time.monotonic()
+        self._last_payload = payload
         self.state_pub.put(payload)
         self.tick_time.add(time.monotonic() - t0)
 
@@ -538,6 +550,7 @@ class DriverNode:
         now = time.monotonic()
         if lockstep:
             until = now + self.config.lockstep_wait_s
+            resend_at = now + self.config.lockstep_resend_s
         else:
             self._deadline += self.period
             if self._deadline < now:
@@ -552,11 +565,18 @@ class DriverNode:
                     break
                 if self._newest_seq >= self._published:
                     break
-            remaining = until - time.monotonic()
+            now = time.monotonic()
+            remaining = until - now
             if remaining <= 0:
                 if lockstep:
                     self.lockstep_missed += 1
                 break
+            if lockstep:
+                if now >= resend_at:  # the state or its command was lost: ask again (same seq)
+                    self.lockstep_resent += 1
+                    self.state_pub.put(self._last_payload)
+                    resend_at = now + self.config.lockstep_resend_s
+                remaining = min(remaining, max(0.0, resend_at - now))
             self.wake.wait(remaining)
             self.wake.clear()
         if lockstep:
@@ -569,6 +589,7 @@ class DriverNode:
         self.tick_time = Percentiles()
         self.overruns = 0
         self.lockstep_missed = 0
+        self.lockstep_resent = 0
         self.core.count.missed = 0
         self.core.count.ticks = 0
         self.core.count.applied = 0
@@ -584,10 +605,12 @@ class DriverNode:
             "dropped": self.dropped,
             "future": self.future,
             "conflicts": self.conflicts,
+            "duplicates": self.duplicates,
             "superseded": self.superseded,
             "last_drop": self.last_drop,
             "overruns": self.overruns,
             "lockstep_missed": self.lockstep_missed,
+            "lockstep_resent": self.lockstep_resent,
             "latency_us": self.latency.summary(1e6),
             "tick_us": self.tick_time.summary(1e6),
             **({} if self.command_faults is None else {"fault_injection": self.command_faults.status()}),

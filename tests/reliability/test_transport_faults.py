@@ -138,3 +138,37 @@ def _no_leak(monkeypatch):
     for k in ("DROP", "DELAY_MS", "DELAY_RAMP_MS"):
         k = f"GRASP_HAL_FAULT_COMMAND_{k}"
         monkeypatch.delenv(k, raising=False)
+
+
+def _launch(tmp_path, env: dict[str, str]) -> tuple[dict, dict]:
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    stack = launch_with_env(tmp_path, env, "--clock", "lockstep")
+    try:
+        c = stack.client()
+        c.reset(object="pipe", seed=3)
+        reply = c.run("launch", {}, timeout=120)
+        return reply, c.driver_status()
+    finally:
+        stack.stop()
+
+
+def test_lockstep_survives_dropped_commands_and_stays_deterministic(tmp_path):
+    """In lockstep the driver waits for each command; a lost one (Zenoh drops
+    under congestion) used to stall the pair until the controller declared the
+    driver lost. The driver now asks again with the same state after
+    lockstep_resend_s and the controller answers it from its cache, so the
+    launch to the hover pose is the same motion, tick for tick, with 3 % of the
+    commands dropped."""
+    clean, _ = _launch(tmp_path / "clean", {})
+    lossy, status = _launch(tmp_path / "lossy", {"GRASP_HAL_FAULT_COMMAND_DROP": "0.03", "GRASP_HAL_FAULT_SEED": "3"})
+    dropped = status["fault_injection"]["dropped"]
+    figure("lockstep, 3 % of commands dropped",
+           f"{dropped} dropped, {status['lockstep_resent']} states re-sent, {status['lockstep_missed']} ticks "
+           f"missed; launch {lossy['success']} in {lossy['duration_s']:.3f} s (clean {clean['duration_s']:.3f} s)",
+           "lockstep")
+    assert clean["success"], clean
+    assert dropped > 10, status
+    # (a re-send may also answer a slow reply, and a duplicate answer may stand in for a dropped one)
+    assert status["lockstep_resent"] > 0 and status["lockstep_missed"] == 0, status
+    assert lossy["success"] == clean["success"] and lossy["duration_s"] == clean["duration_s"]
+    assert lossy["metrics"] == clean["metrics"]
