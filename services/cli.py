@@ -294,6 +294,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     from evaluation.cli import main as eval_main
 
+    def handler(signum: int, _frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    # Ctrl-C or a kill keeps the trials done (evaluation.runner): installed explicitly,
+    # since a shell starting the run in the background hands it SIGINT ignored
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
     return eval_main(args)
 
 
