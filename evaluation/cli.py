@@ -159,7 +159,7 @@ def main(args: argparse.Namespace) -> int:
         Path(args.json).write_text(json.dumps(report, indent=1, default=_plain))
     if args.plots:
         write_plots(report, Path(args.plots), args)
-    return 0
+    return 1 if config.get("interrupted") else 0  # a partial report is not a finished run
 
 
 def _plain(o: Any) -> Any:

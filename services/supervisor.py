@@ -83,7 +83,7 @@ class SupervisorConfig:
         child_mode: ``peer`` (direct driver-controller link) or ``client`` (all via the router).
         child_listen: what each peer child listens on.
         primitives: registry of the controller (``module:ATTRIBUTE``).
-        watchdog_ms, lockstep_wait_s, force_limit_n: passed to the driver.
+        watchdog_ms, lockstep_wait_s, lockstep_resend_s, force_limit_n: passed to the driver.
         start_timeout_s: time for each child to come up [s].
         max_restarts: controller restarts allowed within `restart_window_s`.
         stop_timeout_s: time a child gets to exit after SIGTERM before SIGKILL [s].
@@ -105,6 +105,7 @@ class SupervisorConfig:
     primitives: str = "control.primitives:PRIMITIVES"
     watchdog_ms: float = 10.0
     lockstep_wait_s: float = 2.0
+    lockstep_resend_s: float = 0.05
     force_limit_n: float = 80.0
     start_timeout_s: float = 30.0
     max_restarts: int = 5
@@ -154,6 +155,7 @@ class SupervisorConfig:
             clock=self.clock,
             watchdog_ms=self.watchdog_ms,
             lockstep_wait_s=self.lockstep_wait_s,
+            lockstep_resend_s=self.lockstep_resend_s,
             force_limit_n=self.force_limit_n,
             supervised=True,
             nice=self.nice,

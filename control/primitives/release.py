@@ -177,6 +177,7 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
     n_wp = int(p.waypoints)
     wps = [start_inner + (p.open_inner - start_inner) * (k + 1) / n_wp for k in range(n_wp)]
     wp = 0
+
     def opening(k: int):  # noqa: ANN202
         speed = p.finger_speed if float(np.max(start_inner - wps[k])) <= p.hand_over + 1e-9 else p.after_speed
         return finger_cmd(np.maximum(wps[k], 0.0), spread, speed, p.finger_torque)

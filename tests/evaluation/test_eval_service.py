@@ -105,7 +105,7 @@ def test_ctrl_c_keeps_the_trials_done(tmp_path):
             proc.kill()
             raise
     text = log.read_text(errors="replace")
-    assert proc.returncode == 0, text[-3000:]
+    assert proc.returncode == 1, text[-3000:]  # the report is written, but the run is not finished
     report = json.loads(out.read_text())
     assert report["config"].get("interrupted") is True
     done = len(report["trials"])
