@@ -229,8 +229,11 @@ class ControllerNode:
                 raise RequestError(
                     "not_ready", f"no state from the driver for {age_ms:.0f} ms: is it running?"
                 )
-            if self.perception_msg is None and "perceived" not in request:
-                self._fetch_perception(timeout=0.5)  # in case the topic message was missed
+            if "perceived" not in request:
+                # the driver's copy is the latest reset's: the topic message of a
+                # reset the client saw answered may still be on its way to us, and
+                # the scene we hold would then be the previous trial's
+                self._fetch_perception(timeout=0.5, replace=True)
             with self.lock:
                 goal_id = self.engine.start(name, request)
         except RequestError as exc:
@@ -392,12 +395,14 @@ class ControllerNode:
         self.perception_msg = msg
         log.info("perception: %s at %s", msg.get("object"), msg.get("perceived", {}).get("pos"))
 
-    def _fetch_perception(self, timeout: float = 2.0) -> None:
-        """The driver's copy of the latest scene (for a restarted controller, or a
-        topic message lost while the peers were still meeting)."""
+    def _fetch_perception(self, timeout: float = 2.0, replace: bool = False) -> None:
+        """The driver's copy of the latest scene (for a restarted controller, a
+        topic message lost while the peers were still meeting, or one not yet
+        arrived). A driver without one (the real robot's, fed by an outside
+        perception publisher) does not answer and the topic's message stands."""
         try:
             for r in self.session.get(self.keys.driver_perception, timeout=timeout):
-                if r.ok is not None and self.perception_msg is None:
+                if r.ok is not None and (replace or self.perception_msg is None):
                     msg = decode_reply(r.ok.payload.to_bytes())
                     msg.pop("ok", None)
                     self._set_perception(msg)

@@ -245,9 +245,16 @@ def test_reset_publishes_only_the_perceived_scene(stack):
     assert msg["perceived"] == trial["perceived"] and msg["object"] == "hammer"
     err = np.linalg.norm(np.array(trial["perceived"]["pos"]) - np.array(trial["true"]["pos"]))
     assert err == pytest.approx(0.01, abs=1e-6)
-    # the controller holds that scene; the true pose is only on sim/object_pose
-    held = c.query(c.keys.perception)
-    assert held["perceived"] == trial["perceived"]
+    # the controller holds that scene (its topic message may arrive after the
+    # reset's reply); the true pose is only on sim/object_pose
+    deadline, held = time.monotonic() + 5, None
+    while held is None or held["perceived"] != trial["perceived"]:
+        assert time.monotonic() < deadline, f"the controller still holds {held}"
+        try:
+            held = c.query(c.keys.perception)
+        except ServiceError as exc:
+            assert exc.code == "no_perception"
+            time.sleep(0.02)
     pose = c.object_pose()
     np.testing.assert_allclose(pose["pos"], trial["true"]["pos"], atol=1e-3)
     assert c.wait_state(lambda s: True).mode == Mode.IDLE  # a reset leaves the driver IDLE
