@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from evaluation import resume
 from evaluation.report import build_report, markdown
 from evaluation.runner import PAPER_ERROR, Progress, discover, plan, run_all
 
@@ -35,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="render the N-th trial (0-based, in plan order) to trialN.mp4 in --plots (or here)")
     p.add_argument("--sweep", action="store_true",
                    help="success against perception error 0..3 cm / 0..15 deg (with the baseline)")
+    p.add_argument("--resume", metavar="REPORT",
+                   help="keep the trials of this earlier --json report (same seed, perception error and "
+                        "--baseline) and run only the missing ones, e.g. after Ctrl-C or to go from 50 to 100")
     p.add_argument("--sweep-levels", default="0,0.5,1,1.5,2,2.5,3",
                    help="position error levels [cm] of the sweep; orientation = 5 deg per cm")
 
@@ -103,7 +107,23 @@ def main(args: argparse.Namespace) -> int:
         path = str((folder / f"trial{args.video_trial}.mp4").resolve())
         specs[args.video_trial] = dataclasses.replace(specs[args.video_trial], video=path)
     config = {"objects": [n for n, _ in objects], "trials": args.trials, "seed": args.seed,
-              "perception_error": err, "baseline": args.baseline, "workers": args.workers}
+              "perception_error": err, "baseline": args.baseline, "workers": args.workers,
+              "commit": resume.commit()}
+    if args.sweep:
+        config["sweep"] = True
+    kept: list = []
+    if args.resume:
+        try:
+            old = resume.load(args.resume)
+            kept = resume.kept_trials(old, config, specs, args.resume)
+        except resume.ResumeError as exc:
+            print(f"eval: {exc}", file=sys.stderr)
+            return 2
+        done = {(r.name, r.index, r.baseline) for r in kept}
+        specs = [s for s in specs if (s.name, s.index, s.baseline) not in done]
+        config["resumed_from"] = {"report": str(args.resume), "trials": len(kept),
+                                  "commit": old["config"].get("commit", "unknown")}
+        print(f"eval: {len(kept)} trials kept from {args.resume}, {len(specs)} to run", file=sys.stderr)
 
     def run(endpoint: str, expect: int) -> list:
         with Client(connect=[endpoint], connect_timeout=20.0) as c:
@@ -140,13 +160,17 @@ def main(args: argparse.Namespace) -> int:
 
     series_box: list = []
 
-    if args.connect:
+    if not specs:
+        results = []  # everything was in the resumed report
+    elif args.connect:
         results = run(args.connect, 1)
     else:
         from evaluation.stacks import Stacks
 
         with Stacks(args.workers) as st:
             results = run(st.endpoint, args.workers)
+    if kept:  # the report reads as one run's: sorted like run_all sorts
+        results = sorted(kept + results, key=lambda r: (r.name, r.index, r.baseline))
     report = build_report(results, config)
     if args.sweep:
         report["sweep"] = sweep_of(report)

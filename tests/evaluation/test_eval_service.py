@@ -111,3 +111,26 @@ def test_ctrl_c_keeps_the_trials_done(tmp_path):
     done = len(report["trials"])
     assert 1 <= done < 12, done
     assert "interrupted" in text
+
+
+def test_resume_runs_only_the_missing_trials(one_worker, tmp_path):
+    """`--resume`: an earlier report's trials are kept as they are, only the
+    missing ones run, and a report made with other settings is refused."""
+    report, _ = one_worker
+    first = tmp_path / "first.json"
+    first.write_text(json.dumps(report))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    bad = subprocess.run(
+        [sys.executable, "-m", "services.cli", "eval", "--object", "pipe", "--trials", "3", "--seed", "6",
+         "--baseline", "--resume", str(first)], capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
+    assert bad.returncode == 2 and "seed = 5" in bad.stderr and "must match" in bad.stderr, bad.stderr[-2000:]
+    more = _eval(tmp_path, "--object", "pipe", "--trials", "3", "--seed", "5", "--baseline", "--resume", str(first))
+    assert more["config"]["resumed_from"]["trials"] == 4
+    old = {(t["name"], t["index"], t["baseline"]): t for t in report["trials"]}
+    got = [(t["index"], t["baseline"]) for t in more["trials"]]
+    assert got == [(0, False), (0, True), (1, False), (1, True), (2, False), (2, True)]
+    for t in more["trials"]:
+        if t["index"] < 2:  # kept, not run again: even the wall time and goal id are the old ones
+            assert t == old[(t["name"], t["index"], t["baseline"])]
+    (obj,) = more["objects"]
+    assert obj["trials"] == 3 and obj["baseline"]["trials"] == 3
