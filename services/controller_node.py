@@ -389,6 +389,8 @@ class ControllerNode:
             log.warning("bad perception message ignored: %s", exc)
 
     def _set_perception(self, msg: dict[str, Any]) -> None:
+        if msg == self.perception_msg:
+            return  # the driver's copy of the scene the topic already brought
         parsed = parse_perception(msg)
         with self.lock:
             self.engine.perception = parsed

@@ -3,7 +3,7 @@ contacts), finger commands, and small motion generators."""
 
 from __future__ import annotations
 
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from typing import Any
 
 import numpy as np
@@ -15,6 +15,10 @@ from hal.messages import StateMsg
 from hal.strain import RAW_MAX, RAW_MIN
 
 Prim = Generator[Action, StateMsg, Outcome]
+
+
+class GuardTripped(RuntimeError):
+    """A guarded move met something (raised out of `move_to_pose`)."""
 
 
 class SensorFault(RuntimeError):
@@ -144,14 +148,16 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
                  timeout_s: float = 20.0, hand: HandCommand | None = None,
                  first: StateMsg | None = None, i_limit: float = 0.02,
                  i_after_cap: bool = False, gain: float = 4.0,
-                 support: PayloadSupport | None = None) -> Generator[Action, StateMsg, bool]:
+                 support: PayloadSupport | None = None,
+                 guard: Callable[[StateMsg], bool] | None = None) -> Generator[Action, StateMsg, bool]:
     """Servo the palm to (pos_d, rot_d) with a saturated P law on the velocity screw.
 
     The integral (clipped to `i_limit`) takes up what the velocity loop leaves,
     e.g. a payload's weight; with `i_after_cap` it is added after the speed cap,
     so a heavy payload cannot stall the hand with the capped demand. `gain` [1/s]
     sets how fast the last centimetres close (time constant 1/gain). `support`
-    carries a held payload's weight."""
+    carries a held payload's weight. `guard(state)` True stops the move by
+    raising GuardTripped (a guarded move)."""
     state = first if first is not None else (yield Action(hand=hand))
     t0 = state.robot.t
     k, ki = gain, 1.5
@@ -163,6 +169,8 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
             return True
         if state.robot.t - t0 > timeout_s:
             return False
+        if guard is not None and guard(state):
+            raise GuardTripped("contact")
         # the integral takes up what the velocity loop leaves (e.g. a payload's weight)
         integral = np.clip(integral + e * ctx.dt, -i_limit, i_limit)
         if i_after_cap:

@@ -11,7 +11,15 @@ from control.engine import Action, Context, Outcome
 from control.osc import pose_error
 from control.params import param, parse
 from control.perception import grasp_station, thick_station
-from control.primitives.common import Prim, finger_cmd, measure_free_force, move_to_pose
+from control.primitives.common import (
+    ForceFilter,
+    GuardTripped,
+    Prim,
+    StrainWatch,
+    finger_cmd,
+    measure_free_force,
+    move_to_pose,
+)
 from control.primitives.grasping import GraspParams, grasping
 from control.primitives.landing import LandParams, landing
 from control.primitives.preshape import auto_grasp_mode, choose_preshape, launch_pose, thin_object
@@ -33,6 +41,10 @@ class LaunchParams:
     station_margin: float = param(0.01, 0.0, 0.1, "perception error along the long axis the station keeps clear of protruding parts [m]")
     thin_part: float = param(0.008, 0.0, 0.05, "when the centre of mass is on or near a part thinner than this half-width (a screwdriver's shaft beside its handle), grasp at the nearest station at least this thick instead [m]; 0 = always at the centre of mass (6/6 against 5/6 on the screwdriver; no other library object is moved)")
     thin_margin: float = param(0.02, 0.0, 0.1, "that station keeps this far along the axis from the thin part [m] (the perception error)")
+    descent_speed: float = param(0.04, 0.005, 0.25, "speed of the last 8 cm down to the hover pose [m/s] (a fingertip meeting the surface early meets it at this speed)")
+    guard_strain: float = param(80.0, 5.0, 1000.0, "the descent to the hover pose stops at this strain change [counts] (a fingertip met the surface early: the perceived surface was too low)")
+    guard_force: float = param(8.0, 0.5, 30.0, "or at this change of the wrist force [N], above what the hand's own acceleration makes (3 N starting the descent; OWD's guarded move: 6 N)")
+    guard_retreat: float = param(0.015, 0.0, 0.1, "after a stop, back off this far along the surface normal before the landing [m]")
     local_cage: float = param(0.7, 0.0, 1.0, "cage the cross-section at the station instead of the bounding box when it is below this fraction of the box's half-width (0 = always the box)")
 
 
@@ -73,8 +85,22 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
     above = pos + per["surface_normal"] * 0.08
     ok = yield from move_to_pose(ctx, above, rot, speed=p.speed, hand=hand, first=state, tol=0.01)
     residual = None
+    guarded, guard = False, None
     if ok:
-        ok = yield from move_to_pose(ctx, pos, rot, speed=p.speed / 2, ang_tol=0.01, timeout_s=p.settle_timeout_s)
+        # a guarded descent: a fingertip meeting the surface before the hover pose (a
+        # long object's tilt error puts its perceived surface centimetres low at one
+        # end) stops it; the landing then starts from just above
+        guard = _Guard(ctx, p)
+        for _ in range(15):
+            state = yield Action(xdot=np.zeros(6))
+            guard.reference(state)
+        try:
+            ok = yield from move_to_pose(ctx, pos, rot, speed=p.descent_speed, ang_tol=0.01,
+                                         timeout_s=p.settle_timeout_s, guard=guard.tripped)
+        except GuardTripped:
+            guarded, ok = True, True
+            back = ctx.robot.palm_pose().pos + per["surface_normal"] * p.guard_retreat
+            yield from move_to_pose(ctx, back, rot, speed=p.speed / 4, tol=0.002, timeout_s=2.0)
         if not ok:  # not settled to the fine tolerance (e.g. a finger resting on the object):
             # near enough is enough, the compliant landing takes up the rest
             pose = ctx.robot.palm_pose()
@@ -86,10 +112,34 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
         state = yield from measure_free_force(ctx)
     if not ok:
         return Outcome(False, "launch", "could not reach the launch pose", {})
-    out = {"preshape": pre.kind, "preshape_inner": pre.inner}
+    out = {"preshape": pre.kind, "preshape_inner": pre.inner, "launch_guarded": guarded}
+    if guard is not None:
+        out["max_strain_delta"] = guard.sw.max_delta.tolist()
     if residual is not None:
         out["launch_residual_m"] = residual
     return Outcome(True, "launch", "", out)
+
+
+class _Guard:
+    """Contact during the launch's descent: a strain change (any finger) or a wrist
+    force change from references taken at rest above the hover pose."""
+
+    def __init__(self, ctx: Context, p: LaunchParams) -> None:
+        self.ctx, self.p = ctx, p
+        self.sw = StrainWatch(p.guard_strain, 4095.0)
+        self.ff = ForceFilter(ctx.dt)
+        self.f0: np.ndarray | None = None
+
+    def reference(self, state) -> None:  # noqa: ANN001
+        self.sw.record_ref(state, 15)
+        self.f0 = self.ff.update(state, self.ctx.robot.ft_rotation()).copy()
+
+    def tripped(self, state) -> bool:  # noqa: ANN001
+        self.sw.update(state)
+        f = self.ff.update(state, self.ctx.robot.ft_rotation())
+        assert self.f0 is not None
+        hit = bool(self.sw.contact.any() or np.linalg.norm(f - self.f0) > self.p.guard_force)
+        return hit
 
 
 @dataclass(frozen=True)
