@@ -242,11 +242,12 @@ class Engine:
             self._hold_q = r.arm.q.copy()
         lim = WAM7_LIMITS.torque
         tau = np.minimum(np.maximum(tau, -lim), lim)  # np.clip's result (a NaN stays NaN), cheaper
-        if not all(map(math.isfinite, tau.tolist())):
-            tau = self.robot.bias()
         tau.setflags(write=False)  # a frozen vector: ArmCommand takes it without a copy
-        return CommandMsg(seq=state.seq, arm=ArmCommand(tau=tau), hand=self._hand_cmd,
-                          sent_wall=time.time())
+        if all(map(math.isfinite, tau.tolist())):
+            arm = ArmCommand.trusted(tau)  # just checked
+        else:
+            arm = ArmCommand(tau=self.robot.bias())
+        return CommandMsg(seq=state.seq, arm=arm, hand=self._hand_cmd, sent_wall=time.time())
 
     def _advance(self, goal: Goal, state: StateMsg) -> Action | None:
         outcome: Outcome | None = None

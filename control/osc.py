@@ -59,12 +59,13 @@ def damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
 def pinv(J: np.ndarray, rcond: float) -> np.ndarray:
     """``np.linalg.pinv(J, rcond=rcond)`` for a real 2-D `J`: numpy's own steps
     (SVD, singular values below ``rcond * max`` dropped), without its wrapper's
-    generality; the result is the same to the bit."""
+    generality; the result is the same to the bit (the inverted singular values by
+    plain floats: the same IEEE comparisons and divisions as numpy's ufuncs)."""
     u, s, vt = np.linalg.svd(J, full_matrices=False)
-    large = s > rcond * s.max()
-    s = np.divide(1, s, where=large, out=s)
-    s[~large] = 0
-    return np.matmul(vt.T, s[:, np.newaxis] * u.T)
+    sv = s.tolist()
+    cutoff = rcond * max(sv)
+    s_inv = np.array([1 / x if x > cutoff else 0.0 for x in sv])
+    return np.matmul(vt.T, s_inv[:, np.newaxis] * u.T)
 
 
 _MID = (WAM7_LIMITS.lower + WAM7_LIMITS.upper) / 2

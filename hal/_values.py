@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,6 +14,7 @@ FloatArray = NDArray[np.float64]
 _F64 = np.float64
 _F64_DTYPE = np.dtype(np.float64)
 _isfinite = math.isfinite
+_T = TypeVar("_T")
 
 
 def frozen_vector(name: str, value: Sequence[float] | FloatArray, size: int) -> FloatArray:
@@ -46,3 +48,13 @@ def finite(name: str, value: float) -> float:
     if not math.isfinite(v):
         raise ValueError(f"{name}: must be finite, got {value!r}")
     return v
+
+
+def trusted(cls: type[_T], **fields: Any) -> _T:
+    """An instance of the frozen dataclass `cls` holding `fields` as they are, without
+    its `__post_init__`: for values checked and converted exactly as that would (every
+    field given; vectors read-only finite float64 arrays of their size that own their
+    memory, as `frozen_vector` returns; enums as members), so not checked twice."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj

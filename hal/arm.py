@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hal._values import FloatArray, frozen_vector
+from hal._values import FloatArray, frozen_vector, trusted
 
 N_JOINTS = 7
 
@@ -77,6 +77,11 @@ class ArmState:
         for name in ("q", "dq", "tau"):
             object.__setattr__(self, name, frozen_vector(f"arm.{name}", getattr(self, name), N_JOINTS))
 
+    @classmethod
+    def trusted(cls, q: FloatArray, dq: FloatArray, tau: FloatArray) -> ArmState:
+        """An ArmState of vectors already checked (`hal._values.trusted`), not checked again."""
+        return trusted(cls, q=q, dq=dq, tau=tau)
+
 
 @dataclass(frozen=True)
 class ArmCommand:
@@ -86,6 +91,11 @@ class ArmCommand:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tau", frozen_vector("arm.tau", self.tau, N_JOINTS))
+
+    @classmethod
+    def trusted(cls, tau: FloatArray) -> ArmCommand:
+        """An ArmCommand of a torque already checked (`hal._values.trusted`), not checked again."""
+        return trusted(cls, tau=tau)
 
 
 class Arm(abc.ABC):

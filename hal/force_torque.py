@@ -5,7 +5,7 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass
 
-from hal._values import FloatArray, frozen_vector
+from hal._values import FloatArray, frozen_vector, trusted
 
 
 @dataclass(frozen=True)
@@ -18,6 +18,11 @@ class Wrench:
     def __post_init__(self) -> None:
         object.__setattr__(self, "force", frozen_vector("ft.force", self.force, 3))
         object.__setattr__(self, "torque", frozen_vector("ft.torque", self.torque, 3))
+
+    @classmethod
+    def trusted(cls, force: FloatArray, torque: FloatArray) -> Wrench:
+        """A Wrench of vectors already checked (`hal._values.trusted`), not checked again."""
+        return trusted(cls, force=force, torque=torque)
 
 
 class ForceTorqueSensor(abc.ABC):

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from hal._values import FloatArray, frozen_vector
+from hal._values import FloatArray, frozen_vector, trusted
 
 FINGERS = ("F1", "F2", "F3")
 MOTORS = ("F1", "F2", "F3", "SPREAD")
@@ -130,6 +130,14 @@ class HandState:
             raise ValueError(f"hand.breakaway: expected {N_FINGERS} flags")
         setattr_(self, "breakaway", tuple(map(bool, self.breakaway)))
 
+    @classmethod
+    def trusted(cls, inner: FloatArray, outer: FloatArray, spread: float,
+                status: tuple[FingerStatus, ...], breakaway: tuple[bool, ...]) -> HandState:
+        """A HandState of fields already checked and converted (`hal._values.trusted`:
+        a float spread, 4 FingerStatus members, 3 bools), not checked again."""
+        return trusted(cls, inner=inner, outer=outer, spread=spread, status=status,
+                       breakaway=breakaway)
+
 
 @dataclass(frozen=True)
 class HandCommand:
@@ -158,6 +166,14 @@ class HandCommand:
             raise ValueError("hand.max_velocity/max_torque: must be >= 0")
         object.__setattr__(self, "max_velocity", mv)
         object.__setattr__(self, "max_torque", mt)
+
+    @classmethod
+    def trusted(cls, mode: tuple[HandMode, ...], value: FloatArray, max_velocity: FloatArray,
+                max_torque: FloatArray) -> HandCommand:
+        """A HandCommand of fields already checked and converted (`hal._values.trusted`:
+        4 HandMode members, limits >= 0), not checked again."""
+        return trusted(cls, mode=mode, value=value, max_velocity=max_velocity,
+                       max_torque=max_torque)
 
     @classmethod
     def hold(cls, state: HandState) -> HandCommand:

@@ -21,7 +21,7 @@ from hal.arm import N_JOINTS, ArmCommand, ArmState
 from hal.driver import RobotState
 from hal.errors import MessageError
 from hal.force_torque import Wrench
-from hal.hand import N_FINGERS, N_MOTORS, HandCommand, HandState
+from hal.hand import N_FINGERS, N_MOTORS, FingerStatus, HandCommand, HandMode, HandState
 from hal.strain import RAW_MAX, RAW_MIN, StrainReading
 
 SCHEMA_VERSION = 1
@@ -163,6 +163,11 @@ def as_float(v: Any, path: str, lo: float | None = None, hi: float | None = None
     return f
 
 
+#: The enum members by value (their values are 0..3, in order).
+_STATUSES = tuple(FingerStatus)
+_MODES = tuple(HandMode)
+assert [m.value for m in _STATUSES] == [m.value for m in _MODES] == [0, 1, 2, 3]
+
 _NUMBER_TYPES = frozenset((float, int))
 _INT_TYPES = frozenset((int,))
 
@@ -221,22 +226,36 @@ def decode_state(payload: bytes) -> StateMsg:
 
 
 def _robot_state(d: dict, arm: dict, hand: dict, ft: dict, strain: Any, status: Any) -> RobotState:
+    """The HAL values of a state's fields. `as_vector`, `as_float` and `as_ints` check
+    and freeze them as the HAL constructors would, so the values are built `trusted`
+    (not checked twice); the lengths the constructors check are checked here, with
+    their words (a ValueError, which `decode_state` names)."""
+    t = as_float(field_of(d, "t", "state"), "state.t")
+    q = as_vector(field_of(arm, "q", "state.arm"), N_JOINTS, "state.arm.q")
+    dq = as_vector(field_of(arm, "dq", "state.arm"), N_JOINTS, "state.arm.dq")
+    tau = as_vector(field_of(arm, "tau", "state.arm"), N_JOINTS, "state.arm.tau")
+    inner = as_vector(field_of(hand, "inner", "state.hand"), N_FINGERS, "state.hand.inner")
+    outer = as_vector(field_of(hand, "outer", "state.hand"), N_FINGERS, "state.hand.outer")
+    spread = as_float(field_of(hand, "spread", "state.hand"), "state.hand.spread")
+    breakaway = tuple(map(bool, field_of(hand, "breakaway", "state.hand")))
+    if len(status) != N_MOTORS:
+        raise ValueError(f"hand.status: expected {N_MOTORS} values, got {len(status)}")
+    if len(breakaway) != N_FINGERS:
+        raise ValueError(f"hand.breakaway: expected {N_FINGERS} flags")
+    if len(strain) != 3:
+        raise ValueError(f"hand.strain: expected 3 values, got {len(strain)}")
     return RobotState(
-        t=as_float(field_of(d, "t", "state"), "state.t"),
-        arm=ArmState(
-            q=as_vector(field_of(arm, "q", "state.arm"), N_JOINTS, "state.arm.q"),
-            dq=as_vector(field_of(arm, "dq", "state.arm"), N_JOINTS, "state.arm.dq"),
-            tau=as_vector(field_of(arm, "tau", "state.arm"), N_JOINTS, "state.arm.tau"),
+        t=t,
+        arm=ArmState.trusted(q=q, dq=dq, tau=tau),
+        hand=HandState.trusted(
+            inner=inner,
+            outer=outer,
+            spread=spread,
+            status=tuple(map(_STATUSES.__getitem__, status)),  # as_ints: 0..3
+            breakaway=breakaway,
         ),
-        hand=HandState(
-            inner=as_vector(field_of(hand, "inner", "state.hand"), N_FINGERS, "state.hand.inner"),
-            outer=as_vector(field_of(hand, "outer", "state.hand"), N_FINGERS, "state.hand.outer"),
-            spread=as_float(field_of(hand, "spread", "state.hand"), "state.hand.spread"),
-            status=tuple(status),  # type: ignore[arg-type]
-            breakaway=tuple(map(bool, field_of(hand, "breakaway", "state.hand"))),  # type: ignore[arg-type]
-        ),
-        strain=StrainReading(raw=tuple(strain)),  # type: ignore[arg-type]
-        ft=Wrench(
+        strain=StrainReading.trusted(raw=tuple(strain)),  # type: ignore[arg-type]
+        ft=Wrench.trusted(
             force=as_vector(field_of(ft, "force", "state.ft"), 3, "state.ft.force"),
             torque=as_vector(field_of(ft, "torque", "state.ft"), 3, "state.ft.torque"),
         ),
@@ -268,7 +287,7 @@ def command_from_map(d: dict[str, Any]) -> CommandMsg:
     modes_raw = field_of(hand, "mode", "command.hand")
     if not isinstance(modes_raw, (list, tuple)) or len(modes_raw) != N_MOTORS:
         raise MessageError(f"command.hand.mode: expected {N_MOTORS} modes (0..3)")
-    modes = tuple(as_ints(modes_raw, "command.hand.mode", 0, 3))
+    modes = as_ints(modes_raw, "command.hand.mode", 0, 3)
     mv = as_vector(field_of(hand, "max_velocity", "command.hand"), N_MOTORS, "command.hand.max_velocity")
     mt = as_vector(field_of(hand, "max_torque", "command.hand"), N_MOTORS, "command.hand.max_torque")
     if min(mv.tolist()) < 0:
@@ -276,11 +295,14 @@ def command_from_map(d: dict[str, Any]) -> CommandMsg:
     if min(mt.tolist()) < 0:
         raise MessageError("command.hand.max_torque: must be >= 0")
     extra = d.get("extra", {})
+    # checked here as the HAL constructors would: built `trusted`, not checked twice
     return CommandMsg(
         seq=as_int(field_of(d, "seq", "command"), "command.seq", 0),
-        arm=ArmCommand(tau=as_vector(field_of(arm, "tau", "command.arm"), N_JOINTS, "command.arm.tau")),
-        hand=HandCommand(
-            mode=modes,  # type: ignore[arg-type]
+        arm=ArmCommand.trusted(
+            tau=as_vector(field_of(arm, "tau", "command.arm"), N_JOINTS, "command.arm.tau")
+        ),
+        hand=HandCommand.trusted(
+            mode=tuple(map(_MODES.__getitem__, modes)),  # as_ints: 0..3
             value=as_vector(field_of(hand, "value", "command.hand"), N_MOTORS, "command.hand.value"),
             max_velocity=mv,
             max_torque=mt,

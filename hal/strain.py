@@ -5,6 +5,8 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass
 
+from hal._values import trusted
+
 RAW_MIN = 0
 RAW_MAX = 4095
 #: An unloaded gauge reads near mid-range (OWD subtracts 2048).
@@ -29,6 +31,11 @@ class StrainReading:
             if not RAW_MIN <= v <= RAW_MAX:
                 raise ValueError(f"hand.strain: {v} outside {RAW_MIN}..{RAW_MAX}")
         object.__setattr__(self, "raw", vals)
+
+    @classmethod
+    def trusted(cls, raw: tuple[int, int, int]) -> StrainReading:
+        """A reading of 3 ints already checked to be in range (`hal._values.trusted`)."""
+        return trusted(cls, raw=raw)
 
 
 class StrainGauges(abc.ABC):

@@ -276,7 +276,7 @@ class DriverCore:
             if self.driver.lifecycle is not Lifecycle.ACTIVE:
                 self.driver.activate()  # the devices restart from the measured state
                 self._sent_hand = None
-            self.driver.arm.command_torque(ArmCommand(tau=tau))
+            self.driver.arm.command_torque(ArmCommand.trusted(tau))  # clamp_torque checked it
             self._last_hand = cmd.hand
             self._command_hand(cmd.hand)
             if cmd.extra.get("tare") is True:

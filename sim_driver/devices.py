@@ -35,7 +35,7 @@ class SimArm(Arm):
             self._d.clamped += 1
         tau.setflags(write=False)
         self.tau_cmd = tau
-        return ArmCommand(tau=tau)
+        return ArmCommand.trusted(tau)  # finite (command.tau is), clamped, new
 
 
 class SimHand(Hand):
