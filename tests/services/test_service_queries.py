@@ -247,17 +247,43 @@ def test_reset_publishes_only_the_perceived_scene(stack):
     assert err == pytest.approx(0.01, abs=1e-6)
     # the controller holds that scene (its topic message may arrive after the
     # reset's reply); the true pose is only on sim/object_pose
-    deadline, held = time.monotonic() + 5, None
-    while held is None or held["perceived"] != trial["perceived"]:
-        assert time.monotonic() < deadline, f"the controller still holds {held}"
+    _held(c, trial)
+    pose = c.object_pose()
+    np.testing.assert_allclose(pose["pos"], trial["true"]["pos"], atol=1e-3)
+    assert c.wait_state(lambda s: True).mode == Mode.IDLE  # a reset leaves the driver IDLE
+
+
+def _held(c, want: dict, timeout: float = 5.0) -> dict:
+    """The controller's scene once it is `want`'s (its topic message may lag)."""
+    deadline, held = time.monotonic() + timeout, None
+    while held is None or held["perceived"] != want["perceived"]:
+        assert time.monotonic() < deadline, f"the controller holds {held}, not {want['perceived']}"
         try:
             held = c.query(c.keys.perception)
         except ServiceError as exc:
             assert exc.code == "no_perception"
-            time.sleep(0.02)
-    pose = c.object_pose()
-    np.testing.assert_allclose(pose["pos"], trial["true"]["pos"], atol=1e-3)
-    assert c.wait_state(lambda s: True).mode == Mode.IDLE  # a reset leaves the driver IDLE
+        time.sleep(0.02)
+    return held
+
+
+def test_a_goal_without_a_pose_starts_from_the_drivers_latest_scene(stack):
+    """A reset's topic message may reach the controller after the client saw the
+    reset answered; a goal started then must not run on the scene the controller
+    held before. So a goal without a `perceived` pose takes the driver's copy at
+    its start: here the controller is handed a stale scene on the topic, and the
+    goal's start replaces it with the driver's."""
+    c = stack.client()
+    _settle(c)
+    trial = c.reset(object="pipe", seed=11)
+    _held(c, trial)
+    stale = dict(c.query(c.keys.perception))
+    stale["perceived"] = {"pos": [0.6, 0.1, -0.33], "quat": [1.0, 0.0, 0.0, 0.0]}
+    c.session.put(c.keys.perception, msgpack.packb(stale))
+    _held(c, stale)
+    c.arm()
+    reply = c.run("hand", params={"inner": [1.0, 1.0, 1.0]}, timeout=60)
+    assert reply["success"], reply
+    assert c.query(c.keys.perception)["perceived"] == trial["perceived"]
 
 
 def test_a_client_that_times_out_cancels_its_goal(stack):
