@@ -204,6 +204,7 @@ class SimDriver(Driver):
         self._hold_q = np.array(q, dtype=float)
         self.hand_model.reset(np.array(hand[:3]), hand[3])
         self.arm_tau_applied = np.zeros(7)
+        self.arm.tau_cmd = np.zeros(7)  # as a new driver's: no command carried into a trial
         mujoco.mj_forward(self.model, d)
         self.ft.history.clear()
         self._sense()
@@ -417,6 +418,11 @@ class SimDriver(Driver):
                              f" y {cy - hy + 0.05:.2f}..{cy + hy - 0.05:.2f} m, world frame)")
         if not math.isfinite(th) or abs(th) > 2 * math.pi:
             raise ValueError(f"yaw: {th!r} must be a finite angle within +-2 pi rad")
+        if self.lifecycle is Lifecycle.ACTIVE:
+            # before the reset, not after: deactivating latches the hold at the measured
+            # posture, which after the settle differs from READY by ~1e-7 rad, so a trial
+            # run after another would not be the same trial as a first one
+            self.deactivate()
         if spec != self.object_spec:
             self.object_spec = spec
             self._build()
