@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from evaluation import resume
-from evaluation.report import build_report, markdown
+from evaluation.report import build_report, commit, markdown
 from evaluation.runner import PAPER_ERROR, Progress, discover, plan, run_all
 
 LIBRARY_DEFAULT = ["maglite", "screwdriver", "hammer"]  # the paper's Table 1
@@ -108,7 +108,7 @@ def main(args: argparse.Namespace) -> int:
         specs[args.video_trial] = dataclasses.replace(specs[args.video_trial], video=path)
     config = {"objects": [n for n, _ in objects], "trials": args.trials, "seed": args.seed,
               "perception_error": err, "baseline": args.baseline, "workers": args.workers,
-              "commit": resume.commit()}
+              "commit": commit()}
     if args.sweep:
         config["sweep"] = True
     kept: list = []

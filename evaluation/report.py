@@ -3,7 +3,9 @@ its 95 % interval and failures by stage, beside the baseline."""
 
 from __future__ import annotations
 
+import subprocess
 from collections import Counter
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -12,6 +14,19 @@ from evaluation.stats import wilson_ci
 from evaluation.trials import TrialResult
 
 STRAIN_LIMIT = 1500.0  # counts from the landed reference: the grasp's strain_limit default
+
+
+def commit() -> str:
+    """The checkout's commit (with `+dirty` for uncommitted changes), or "unknown"."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
+                              text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return head + ("+dirty" if dirty else "")
 
 
 def summarize(results: list[TrialResult]) -> dict[str, Any]:

@@ -7,14 +7,13 @@ because a trial depends only on (seed, object, index, baseline) and the code.
 So the report must have been made with the same seed, perception error and
 trial kind, and every kept trial's seed must be the one the plan gives it;
 anything else is refused with the field that differs. The commits of both runs
-are recorded: trials made by other code are named, not silently mixed in.
+are recorded (`evaluation.report.commit`): trials made by other code are named, not silently mixed in.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -26,19 +25,6 @@ MUST_MATCH = ("seed", "perception_error", "baseline")
 
 class ResumeError(ValueError):
     pass
-
-
-def commit() -> str:
-    """The checkout's commit (with `+dirty` for uncommitted changes), or "unknown"."""
-    root = Path(__file__).resolve().parents[1]
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
-                              text=True, timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, timeout=5, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return head + ("+dirty" if dirty else "")
 
 
 def load(path: str | Path) -> dict[str, Any]:

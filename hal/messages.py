@@ -242,8 +242,8 @@ def _robot_state(d: dict, arm: dict, hand: dict, ft: dict, strain: Any, status: 
         raise ValueError(f"hand.status: expected {N_MOTORS} values, got {len(status)}")
     if len(breakaway) != N_FINGERS:
         raise ValueError(f"hand.breakaway: expected {N_FINGERS} flags")
-    if len(strain) != 3:
-        raise ValueError(f"hand.strain: expected 3 values, got {len(strain)}")
+    if len(strain) != N_FINGERS:
+        raise ValueError(f"hand.strain: expected {N_FINGERS} values, got {len(strain)}")
     return RobotState(
         t=t,
         arm=ArmState.trusted(q=q, dq=dq, tau=tau),

@@ -22,8 +22,7 @@ class Loopback:
     def reset(self, **kwargs: Any) -> dict[str, Any]:
         from control.perception import parse_perception
 
-        self.driver.deactivate()
-        trial = self.driver.reset_trial(**kwargs)
+        trial = self.driver.reset_trial(**kwargs)  # it deactivates the driver first
         self.engine.perception = parse_perception(
             {k: trial[k] for k in ("perceived", "surface", "spec", "object")})
         return trial

@@ -138,8 +138,7 @@ class _Guard:
         self.sw.update(state)
         f = self.ff.update(state, self.ctx.robot.ft_rotation())
         assert self.f0 is not None
-        hit = bool(self.sw.contact.any() or np.linalg.norm(f - self.f0) > self.p.guard_force)
-        return hit
+        return bool(self.sw.contact.any() or np.linalg.norm(f - self.f0) > self.p.guard_force)
 
 
 @dataclass(frozen=True)
