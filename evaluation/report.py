@@ -43,11 +43,14 @@ def summarize(results: list[TrialResult]) -> dict[str, Any]:
         v = [x for x in vals if x is not None]
         return float(np.mean(v)) if v else None
 
+    first = sum(1 for r in ok if r.attempts == 1)
     return {
         "trials": n,
         "successes": len(ok),
         "success_rate": len(ok) / n if n else 0.0,
         "ci95": [lo, hi],
+        "first_attempt_successes": first,  # without the retry (the paper's Table 1 counts one attempt)
+        "first_attempt_rate": first / n if n else 0.0,
         "failures_by_stage": dict(Counter(r.stage for r in results if not r.success)),
         "max_strain": strains.max(axis=0).tolist() if n else [0.0, 0.0, 0.0],
         "max_wrist_force_n": _max([r.max_wrist_force_n for r in results]),
@@ -75,9 +78,9 @@ def build_report(results: list[TrialResult], config: dict[str, Any]) -> dict[str
 
 def markdown(report: dict[str, Any]) -> str:
     has_base = any("baseline" in o for o in report["objects"])
-    head = ("| object | trials | success | 95 % CI | failures by stage | max strain F1/F2/F3 [counts] "
-            "| strain-limit breaches |")
-    sep = "|---|---|---|---|---|---|---|"
+    head = ("| object | trials | success | 95 % CI | at the 1st attempt | failures by stage "
+            "| max strain F1/F2/F3 [counts] | strain-limit breaches |")
+    sep = "|---|---|---|---|---|---|---|---|"
     if has_base:
         head += " baseline success | baseline failures |"
         sep += "---|---|"
@@ -85,7 +88,8 @@ def markdown(report: dict[str, Any]) -> str:
     for o in report["objects"]:
         fails = ", ".join(f"{k} {v}" for k, v in sorted(o["failures_by_stage"].items())) or "-"
         row = (f"| {o['name']} | {o['trials']} | {100 * o['success_rate']:.0f} % | "
-               f"{100 * o['ci95'][0]:.0f}-{100 * o['ci95'][1]:.0f} % | {fails} | "
+               f"{100 * o['ci95'][0]:.0f}-{100 * o['ci95'][1]:.0f} % | "
+               f"{100 * o.get('first_attempt_rate', o['success_rate']):.0f} % | {fails} | "
                f"{'/'.join(f'{x:.0f}' for x in o['max_strain'])} | {o.get('strain_limit_breaches', 0)} |")
         if has_base:
             b = o.get("baseline")

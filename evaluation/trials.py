@@ -50,6 +50,7 @@ class TrialResult:
     sim_s: float = 0.0
     wall_s: float = 0.0
     goal_id: str = ""
+    attempts: int = 1  # grasp attempts the pick and place made (PickPlaceParams.retries)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -109,4 +110,5 @@ def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0) 
         object_displacement_m=moved.tolist(), perception_error_m=err_m, perception_error_deg=err_deg,
         sim_s=float(reply.get("duration_s", 0.0)), wall_s=time.monotonic() - t0,
         goal_id=str(reply.get("goal_id", "")),
+        attempts=max(1, len(m.get("attempts", []) or [None])),
     )

@@ -40,6 +40,7 @@ for obj in a.objects.split(","):
             ok += good
             st = r["metrics"].get("stages", {})
             print(f"{obj:12s} {mode or '-':8s} {i:3d} {'OK ' if good else 'BAD'} {r['stage']:9s} "
+                  f"att {len(r['metrics'].get('attempts', []))} "
                   f"err {err:.3f} dz {moved[2]:+.3f} sim {r['duration_s']:.1f} wall {time.time() - t:.1f} "
                   f"strain {np.max(r['metrics'].get('max_strain_delta', [0])):.0f} {r['reason'][:70]}", flush=True)
         print(f"== {obj} {mode}: {ok}/{len(indices)}", flush=True)

@@ -17,6 +17,7 @@ from control.primitives.common import (
     Prim,
     StrainWatch,
     finger_cmd,
+    hold_for,
     measure_free_force,
     move_to_pose,
 )
@@ -39,6 +40,7 @@ class LaunchParams:
     cup_spread: float = param(0.5, 0.0, 1.0, "spread of the cup pre-shape [rad]: F1 and F2 this far apart along the long axis resist the object pitching in the grasp (0.5 against 0.25, 4 trials each: Maglite placed 0.8-3.5 cm off against 2.8-4.7 cm, hammer 3/4 against 1/4)")
     station: bool = param(False, doc="centre the hand along the long axis at a station chosen from the perceived parts (nearest the centre of mass where no part wider than the one under the hand is in the fingers' way: off a hammer's head); False = at the centre of mass. Off by default: on the hammer the off-centre pinch pivots, the head hangs and touches first at release and the hammer falls over (6/0/0 on seeds 0-5 against 4/3/1 at the centre of mass)")
     station_margin: float = param(0.01, 0.0, 0.1, "perception error along the long axis the station keeps clear of protruding parts [m]")
+    station_span: float = param(0.045, 0.0, 0.15, "the fingertips reach this far either side of the station along the long axis [m]")
     thin_part: float = param(0.008, 0.0, 0.05, "when the centre of mass is on or near a part thinner than this half-width (a screwdriver's shaft beside its handle), grasp at the nearest station at least this thick instead [m]; 0 = always at the centre of mass (6/6 against 5/6 on the screwdriver; no other library object is moved)")
     thin_margin: float = param(0.02, 0.0, 0.1, "that station keeps this far along the axis from the thin part [m] (the perception error)")
     descent_speed: float = param(0.04, 0.005, 0.25, "speed of the last 8 cm down to the hover pose [m/s] (a fingertip meeting the surface early meets it at this speed)")
@@ -72,7 +74,7 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
     if thick_x is not None:
         gp = np.array([thick_x, gp[1], gp[2]])
     if p.station:
-        x, w = grasp_station(per, margin=p.station_margin)
+        x, w = grasp_station(per, finger_span=p.station_span, margin=p.station_margin)
         gp = np.array([x, gp[1], gp[2]])
         if w < p.local_cage * extent[1]:
             extent = np.array([extent[0], w, extent[2]])
@@ -147,6 +149,7 @@ class PickPlaceParams:
     destination: tuple = param((0.0, 0.0, 0.0), -2.0, 2.0, "palm position to carry to; all zero = offset", size=3)
     offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "carry by this when destination is zero [m]", size=3)
     lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")
+    retries: float = param(1, 0, 3, "after a grasp that missed or a lift that feels no payload (the wrist check: the object is not in the hand), put the hand back down, open, back off and try again from the launch this many times; a retry centres the hand at the other station (the centre of mass <-> off protruding parts, LaunchParams.station) from the same perceived pose (an addition to the paper, whose Table 1 counts one attempt: the reply's `attempts` says how many were made)")
 
 
 STAGE_PARAMS = {"launch": LaunchParams, "land": LandParams, "grasp": GraspParams,
@@ -204,6 +207,27 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
         ("transport", lambda s: transporting(ctx, per["transport"], s)),
         ("release", lambda s: releasing(ctx, per["release"], s)),
     ]
+    metrics["attempts"] = []
+    attempt, station = 0, per["launch"].station
+    while True:
+        out, name, state = yield from _attempt(ctx, stages, metrics, state)
+        metrics["attempts"].append({"stage": name, "reason": out.reason, "station": station})
+        if out.success:
+            return Outcome(True, "done", "", metrics)
+        if attempt >= int(p.retries) or not _retryable(name, out):
+            return Outcome(False, name, out.reason, metrics)
+        attempt += 1
+        ok, state = yield from _back_off(ctx, state)
+        if not ok:
+            return Outcome(False, name, out.reason + "; could not back off for a retry", metrics)
+        station = not station
+        per = dict(per, launch=dataclasses.replace(per["launch"], station=station))
+        ctx.memory.pop("support", None)  # weighed again from the new launch's free-hand force
+        stages[0] = ("launch", lambda s, lp=per["launch"]: launching(ctx, lp, s))
+
+
+def _attempt(ctx: Context, stages: list, metrics: dict, state):  # noqa: ANN001, ANN202
+    """Run the stages in turn; (outcome, last stage, state)."""
     for name, fn in stages:
         t_stage = state.robot.t
         out = yield from fn(state)
@@ -217,6 +241,48 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
             else:
                 metrics[k] = v
         if not out.success:
-            return Outcome(False, name, out.reason, metrics)
+            return out, name, state
         state = yield Action(xdot=np.zeros(6))
-    return Outcome(True, "done", "", metrics)
+    return out, "done", state
+
+
+def _retryable(stage: str, out: Outcome) -> bool:
+    """A failure that leaves the object on the table and the hand free: a grasp that
+    closed on nothing, a lift that feels no payload. Not a limit, a fault or a timeout."""
+    if stage == "grasp":
+        return "missed" in out.reason or "closed on nothing" in out.reason
+    return stage == "lift" and out.reason.startswith("object not held")
+
+
+def _back_off(ctx: Context, state):  # noqa: ANN001, ANN202
+    """Put down whatever the fingers may still hold, open them to the pre-shape
+    and rise clear of the object: the hand is free for another launch."""
+    robot = ctx.robot
+    per = ctx.perception
+    assert per is not None
+    n = np.asarray(per["surface_normal"], float)
+    rot = robot.palm_pose().rot.copy()
+    grasp_pos = ctx.memory.get("grasp_palm_pos")
+    ff = ForceFilter(ctx.dt)
+    f0 = None
+    for _ in range(15):
+        f0 = ff.update(state, robot.ft_rotation()).copy()
+        state = yield Action(xdot=np.zeros(6))
+
+    def touched(s) -> bool:  # noqa: ANN001
+        return bool(np.linalg.norm(ff.update(s, robot.ft_rotation()) - f0) > 4.0)
+
+    if grasp_pos is not None and float(np.dot(robot.palm_pose().pos - grasp_pos, n)) > 0.01:
+        try:  # back down to just above where it grasped: a part still held touches down
+            yield from move_to_pose(ctx, np.asarray(grasp_pos) + n * 0.008, rot, speed=0.06,
+                                    timeout_s=6.0, guard=touched)
+        except GuardTripped:
+            pass
+    pre = ctx.memory.get("preshape")
+    inner = pre.inner if pre is not None else 0.7
+    hand = finger_cmd((inner,) * 3, state.robot.hand.spread, 0.8, 1.0)
+    state = yield from hold_for(1.2, hand=hand)
+    up = robot.palm_pose().pos + n * 0.06
+    ok = yield from move_to_pose(ctx, up, rot, speed=0.08, tol=0.01, timeout_s=4.0)
+    state = yield Action(xdot=np.zeros(6))
+    return ok, state

@@ -29,9 +29,9 @@ def test_seeds_do_not_depend_on_order_or_workers():
     assert ours == base
 
 
-def _r(name, i, ok, stage="done", baseline=False, strain=(10, 20, 30)):
+def _r(name, i, ok, stage="done", baseline=False, strain=(10, 20, 30), attempts=1):
     return TrialResult(name=name, index=i, seed=i, baseline=baseline, success=ok, stage=stage,
-                       reason="", claimed_success=ok, robot="wam0", max_strain=list(strain),
+                       reason="", claimed_success=ok, robot="wam0", max_strain=list(strain), attempts=attempts,
                        max_wrist_force_n=3.0, lift_height_m=0.12 if ok else None,
                        placement_error_m=0.01 if ok else None, impact_speed_mps=0.03 if ok else None)
 
@@ -53,3 +53,11 @@ def test_report_has_every_field_and_counts_failures_by_stage():
     json.dumps(rep)  # serialisable
     md = markdown(rep)
     assert "| pen | 3 | 33 % |" in md and "baseline" in md
+
+
+def test_a_success_after_a_retry_is_not_a_first_attempt_success():
+    res = [_r("hammer", 0, True), _r("hammer", 1, True, attempts=2), _r("hammer", 2, False, "lift", attempts=2)]
+    o = build_report(res, {})["objects"][0]
+    assert o["successes"] == 2 and o["first_attempt_successes"] == 1
+    assert o["first_attempt_rate"] == pytest.approx(1 / 3)
+    assert "| hammer | 3 | 67 % | 21-94 % | 33 % |" in markdown(build_report(res, {}))
