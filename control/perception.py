@@ -141,7 +141,7 @@ def thick_station(per: dict, min_width: float, hold_margin: float = 0.02,
 
 def grasp_station(per: dict, finger_span: float = 0.045, margin: float = 0.01,
                   tol: float = 0.01, step: float = 0.0025, min_width: float = 0.0,
-                  hold_margin: float = 0.0) -> tuple[float, float]:
+                  hold_margin: float = 0.0, near: float | None = None) -> tuple[float, float]:
     """Where along the long axis (object x) to centre the hand, and the widest
     cross-section the fingers may meet there.
 
@@ -154,10 +154,10 @@ def grasp_station(per: dict, finger_span: float = 0.045, margin: float = 0.01,
     the cross-section is at least `min_width` for `hold_margin` either side of
     the station (see also `thick_station`, which applies that rule alone).
     Of the stations that pass, the one
-    nearest the centre of mass; the margin is relaxed if none pass; the centre of
+    nearest the centre of mass (or `near`); the margin is relaxed if none pass; the centre of
     mass when the parts are unknown. Works for any spec: nothing per object.
     """
-    com_x = float(per["com"][0])
+    com_x = float(per["com"][0]) if near is None else float(near)
     parts = per.get("parts") or []
     if not parts:
         return com_x, float(per["extent"][1])

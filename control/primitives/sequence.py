@@ -40,7 +40,10 @@ class LaunchParams:
     cup_spread: float = param(0.5, 0.0, 1.0, "spread of the cup pre-shape [rad]: F1 and F2 this far apart along the long axis resist the object pitching in the grasp (0.5 against 0.25, 4 trials each: Maglite placed 0.8-3.5 cm off against 2.8-4.7 cm, hammer 3/4 against 1/4)")
     station: bool = param(False, doc="centre the hand along the long axis at a station chosen from the perceived parts (nearest the centre of mass where no part wider than the one under the hand is in the fingers' way: off a hammer's head); False = at the centre of mass. Off by default: on the hammer the off-centre pinch pivots, the head hangs and touches first at release and the hammer falls over (6/0/0 on seeds 0-5 against 4/3/1 at the centre of mass)")
     station_margin: float = param(0.01, 0.0, 0.1, "perception error along the long axis the station keeps clear of protruding parts [m]")
-    station_span: float = param(0.045, 0.0, 0.15, "the fingertips reach this far either side of the station along the long axis [m]")
+    station_span: float = param(0.045, 0.0, 0.15, "with `station`: the fingertips reach this far either side of the station along the long axis [m]")
+    avoid_protrusions: bool = param(True, doc="when a part wider than the one under the hand (a hammer's head) lies within clear_span + station_margin of the hand's centre along the long axis, where F1 or F2 would land on it or beyond it, centre the hand at the nearest station clear of it, close the cup's spread to clear_spread and cage the cross-section there (hammer, in-process, seeds 0-6 and nine failed trials of the 100: 15/16 against 7/16 at the centre of mass); no other library object has such a part")
+    clear_span: float = param(0.033, 0.0, 0.15, "F1/F2's reach along the long axis with the spread at clear_spread: the knuckles 25 mm either side of the centre and the 8 mm fingertip [m]")
+    clear_spread: float = param(0.0, 0.0, 1.0, "the cup's spread at such a station [rad] (0: F1 and F2 side by side)")
     thin_part: float = param(0.008, 0.0, 0.05, "when the centre of mass is on or near a part thinner than this half-width (a screwdriver's shaft beside its handle), grasp at the nearest station at least this thick instead [m]; 0 = always at the centre of mass (6/6 against 5/6 on the screwdriver; no other library object is moved)")
     thin_margin: float = param(0.02, 0.0, 0.1, "that station keeps this far along the axis from the thin part [m] (the perception error)")
     descent_speed: float = param(0.04, 0.005, 0.25, "speed of the last 8 cm down to the hover pose [m/s] (a fingertip meeting the surface early meets it at this speed)")
@@ -78,7 +81,16 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
         gp = np.array([x, gp[1], gp[2]])
         if w < p.local_cage * extent[1]:
             extent = np.array([extent[0], w, extent[2]])
-    pre = choose_preshape(extent, p.position_margin, p.cup_spread)
+    spread, cleared = p.cup_spread, False
+    if p.avoid_protrusions and not p.station:
+        x, w = grasp_station(per, finger_span=p.clear_span, margin=p.station_margin, near=float(gp[0]))
+        if abs(x - float(gp[0])) > 1e-6:  # a wider part in the fingers' way: move off it
+            cleared, spread = True, p.clear_spread
+            gp = np.array([x, gp[1], gp[2]])
+            if w < p.local_cage * extent[1]:
+                extent = np.array([extent[0], w, extent[2]])
+    ctx.memory["station_cleared"] = cleared
+    pre = choose_preshape(extent, p.position_margin, spread)
     centre = per["pos"] + per["rot"] @ gp
     pos, rot = launch_pose(centre, per["rot"], per["surface_point"], per["surface_normal"], pre,
                            p.hover, current_x=ctx.robot.palm_pose().rot[:, 0])
@@ -114,7 +126,8 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
         state = yield from measure_free_force(ctx)
     if not ok:
         return Outcome(False, "launch", "could not reach the launch pose", {})
-    out = {"preshape": pre.kind, "preshape_inner": pre.inner, "launch_guarded": guarded}
+    out = {"preshape": pre.kind, "preshape_inner": pre.inner, "launch_guarded": guarded,
+           "station_x": float(gp[0]), "station_cleared": cleared}
     if guard is not None:
         out["max_strain_delta"] = guard.sw.max_delta.tolist()
     if residual is not None:
@@ -149,7 +162,7 @@ class PickPlaceParams:
     destination: tuple = param((0.0, 0.0, 0.0), -2.0, 2.0, "palm position to carry to; all zero = offset", size=3)
     offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "carry by this when destination is zero [m]", size=3)
     lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")
-    retries: float = param(1, 0, 3, "after a grasp that missed or a lift that feels no payload (the wrist check: the object is not in the hand), put the hand back down, open, back off and try again from the launch this many times; a retry centres the hand at the other station (the centre of mass <-> off protruding parts, LaunchParams.station) from the same perceived pose (an addition to the paper, whose Table 1 counts one attempt: the reply's `attempts` says how many were made)")
+    retries: float = param(1, 0, 3, "after a grasp that missed or a lift that feels no payload (the wrist check: the object is not in the hand), put the hand back down, open, back off and try again from the launch this many times; a retry centres the hand elsewhere from the same perceived pose: at the centre of mass after a station off a protruding part (LaunchParams.avoid_protrusions), else at the station rule's (LaunchParams.station) (an addition to the paper, whose Table 1 counts one attempt: the reply's `attempts` says how many were made)")
 
 
 STAGE_PARAMS = {"launch": LaunchParams, "land": LandParams, "grasp": GraspParams,
@@ -208,10 +221,12 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
         ("release", lambda s: releasing(ctx, per["release"], s)),
     ]
     metrics["attempts"] = []
-    attempt, station = 0, per["launch"].station
+    attempt = 0
     while True:
         out, name, state = yield from _attempt(ctx, stages, metrics, state)
-        metrics["attempts"].append({"stage": name, "reason": out.reason, "station": station})
+        lp = per["launch"]
+        metrics["attempts"].append({"stage": name, "reason": out.reason, "station": lp.station,
+                                    "station_cleared": bool(ctx.memory.get("station_cleared"))})
         if out.success:
             return Outcome(True, "done", "", metrics)
         if attempt >= int(p.retries) or not _retryable(name, out):
@@ -220,8 +235,13 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
         ok, state = yield from _back_off(ctx, state)
         if not ok:
             return Outcome(False, name, out.reason + "; could not back off for a retry", metrics)
-        station = not station
-        per = dict(per, launch=dataclasses.replace(per["launch"], station=station))
+        # the other station: the centre of mass after one moved off a protruding part,
+        # else the station rule (LaunchParams.station)
+        if ctx.memory.get("station_cleared"):
+            lp = dataclasses.replace(lp, avoid_protrusions=False)
+        else:
+            lp = dataclasses.replace(lp, station=not lp.station)
+        per = dict(per, launch=lp)
         ctx.memory.pop("support", None)  # weighed again from the new launch's free-hand force
         stages[0] = ("launch", lambda s, lp=per["launch"]: launching(ctx, lp, s))
 

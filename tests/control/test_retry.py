@@ -1,10 +1,11 @@
 """pick_and_place retries a grasp the wrist says is not held.
 
 In-process (sim driver + controller engine, the same messages as the service).
-Hammer trial 6 (seed 0): the hand centred on the centre of mass, 2.6 cm from
-the head, with the perception error putting F1 beyond the head's end face;
-the lift feels no payload. With `retries` the hand puts down, opens, backs off
-and tries again centred off the head (the other station)."""
+Hammer trial 6 (seed 0) with the hand centred on the centre of mass (as
+before `avoid_protrusions`), 2.6 cm from the head: the perception error puts
+F1 beyond the head's end face and the lift feels no payload. With `retries`
+the hand puts down, opens, backs off and tries again centred off the head
+(the station rule). And the launch's own choice: off the head, the cup closed."""
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from sim_driver.driver import SimDriver
 from sim_driver.loopback import Loopback
 
 SEED = trial_seed(0, "hammer", 6)
+AT_COM = {"launch": {"avoid_protrusions": False}}
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +26,7 @@ def hammer():
 
 def test_without_retries_a_grasp_not_held_ends_the_trial_at_the_lift(hammer):
     hammer.reset(object="hammer", seed=SEED)
-    reply = hammer.run("pick_and_place", {"params": {"retries": 0}})
+    reply = hammer.run("pick_and_place", {"params": {"retries": 0, **AT_COM}})
     assert not reply["success"] and reply["stage"] == "lift"
     assert reply["reason"].startswith("object not held")
     assert [a["stage"] for a in reply["metrics"]["attempts"]] == ["lift"]
@@ -32,7 +34,7 @@ def test_without_retries_a_grasp_not_held_ends_the_trial_at_the_lift(hammer):
 
 def test_a_retry_backs_off_and_grasps_again_at_the_other_station(hammer):
     hammer.reset(object="hammer", seed=SEED)
-    reply = hammer.run("pick_and_place", {})
+    reply = hammer.run("pick_and_place", {"params": AT_COM})
     att = reply["metrics"]["attempts"]
     assert len(att) == 2, att
     assert att[0]["stage"] == "lift" and att[0]["station"] is False and att[1]["station"] is True
@@ -48,3 +50,29 @@ def test_a_failure_that_is_not_a_lost_grasp_is_not_retried(hammer):
     assert not reply["success"] and reply["stage"] == "grasp" and "timeout" in reply["reason"]
     assert len(reply["metrics"]["attempts"]) == 1
     assert np.all(np.isfinite(reply["metrics"]["max_strain_delta"]))
+
+
+def test_the_launch_centres_the_hand_off_a_protruding_part(hammer):
+    """The hammer's head (100 mm across the 30 mm handle) is 2.6 cm from the centre of
+    mass: F1/F2 would land on or beyond it. The launch centres the hand where
+    F1/F2 (side by side, 33 mm either side with the 8 mm tip) and 1 cm of perception
+    error stay on the handle, and cages the handle, not the head."""
+    hammer.reset(object="hammer", seed=trial_seed(0, "hammer", 0))
+    at_com = hammer.run("launch", {"params": {"avoid_protrusions": False}})
+    hammer.reset(object="hammer", seed=trial_seed(0, "hammer", 0))
+    off = hammer.run("launch", {})
+    assert at_com["success"] and off["success"]
+    assert at_com["metrics"]["station_cleared"] is False and off["metrics"]["station_cleared"] is True
+    com_x, head_x = 0.114, 0.14  # the spec's centre of mass and the head's inner face, object frame
+    assert at_com["metrics"]["station_x"] == pytest.approx(com_x, abs=1e-3)
+    x = off["metrics"]["station_x"]
+    assert x + 0.033 + 0.01 <= head_x + 1e-9 and x > com_x - 0.025
+    assert off["metrics"]["preshape_inner"] > at_com["metrics"]["preshape_inner"]  # a narrower cage
+
+
+def test_an_object_without_a_protruding_part_is_grasped_at_its_centre_of_mass():
+    pipe = Loopback(SimDriver(object="pipe"), Engine())
+    pipe.reset(object="pipe", seed=trial_seed(0, "pipe", 0))
+    reply = pipe.run("launch", {})
+    assert reply["success"] and reply["metrics"]["station_cleared"] is False
+    assert reply["metrics"]["station_x"] == pytest.approx(0.0, abs=1e-9)
