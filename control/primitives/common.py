@@ -10,7 +10,7 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.osc import pose_error
-from hal.hand import FingerStatus, HandCommand, HandMode
+from hal.hand import BH280_RANGES, FingerStatus, HandCommand, HandMode, HandRanges, HandState
 from hal.messages import StateMsg
 from hal.strain import RAW_MAX, RAW_MIN
 
@@ -122,6 +122,26 @@ class StrainWatch:
         # latched: a finger that has touched stays down (Algorithm 1 only sets flags)
         self.contact = self.contact | (self._count >= 3)
         return d
+
+
+#: Motor turn per distal-link turn once the TorqueSwitch has broken away: the motor
+#: drives the distal link alone, 93.75:1 against 125:1 to the inner link
+#: (robot-facts.md), so in inner-link units a motor radian turns the distal 4/3 rad.
+MOTOR_PER_DISTAL = 93.75 / 125.0
+
+
+def motor_position(hand: HandState, ranges: HandRanges = BH280_RANGES) -> np.ndarray:
+    """Where the finger motors are, in the unit of a POSITION goal (the inner-link angle
+    the motor would give without breakaway) [rad], from the measured joints.
+
+    Before breakaway it is the inner angle. After it the inner link stays where it
+    broke away and the motor has turned on by the distal's advance past its coupled
+    angle: a goal computed from the inner angle alone is then behind the motor, and
+    holding "past the grasp" by it opens the distal links instead of closing them."""
+    inner = np.asarray(hand.inner, float)
+    outer = np.asarray(hand.outer, float)
+    past = np.maximum(outer - ranges.coupling * inner, 0.0) * MOTOR_PER_DISTAL
+    return np.where(np.asarray(hand.breakaway, bool), inner + past, inner)
 
 
 def finger_cmd(inner: tuple[float, float, float] | np.ndarray, spread: float,

@@ -9,7 +9,15 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
-from control.primitives.common import ForceFilter, PayloadSupport, Prim, finger_cmd, hold_for, move_to_pose
+from control.primitives.common import (
+    ForceFilter,
+    PayloadSupport,
+    Prim,
+    finger_cmd,
+    hold_for,
+    motor_position,
+    move_to_pose,
+)
 from control.primitives.landing import _surface_normal
 
 G = 9.81
@@ -37,12 +45,15 @@ class TransportParams:
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag")
 
 
-def squeeze(state, torque: float, advance: float = 0.25, grasp_inner: np.ndarray | None = None):  # noqa: ANN001, ANN201
-    """Hold the grasp: finger goals `advance` [rad] past where the fingers closed on the
-    object (`grasp_inner`, remembered by the grasp; else where they are now), at `torque`.
-    From the grasp, not from now: the lift's and the transport's squeezes do not add up."""
+def squeeze(state, torque: float, advance: float = 0.25, grasp_motor: np.ndarray | None = None):  # noqa: ANN001, ANN201
+    """Hold the grasp: finger goals `advance` [rad] past where the finger motors were when
+    the fingers closed on the object (`grasp_motor`, remembered by the grasp; else where
+    they are now), at `torque`. From the grasp, not from now: the lift's and the
+    transport's squeezes do not add up. In motor units, not inner angles: after a
+    breakaway the motor is past the inner angle (common.motor_position), and a goal
+    from the inner angle would open the distal links (it did, until 2026-12-16)."""
     h = state.robot.hand
-    base = h.inner if grasp_inner is None else np.asarray(grasp_inner, float)
+    base = motor_position(h) if grasp_motor is None else np.asarray(grasp_motor, float)
     return finger_cmd(np.minimum(base + advance, 2.4), h.spread, 0.5, torque)
 
 
@@ -59,7 +70,7 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
     start = pose.pos.copy()
     target = start + n * p.height
     support = payload_support(ctx)
-    ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_inner")),
+    ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_motor")),
                                  timeout_s=p.height / p.speed * 3 + 2, first=state,
                                  i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=support)
     state = yield from hold_for(p.settle_s, support=support, ctx=ctx)  # come to rest before reading the wrist
@@ -109,7 +120,7 @@ def transporting(ctx: Context, p: TransportParams, state) -> Prim:  # noqa: ANN0
     if not np.any(dest):
         dest = pose.pos + np.array(p.offset)
     ctx.memory["destination"] = dest.copy()
-    ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_inner")),
+    ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_motor")),
                                  timeout_s=np.linalg.norm(dest - pose.pos) / p.speed * 3 + 2, first=state,
                                  i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=payload_support(ctx))
     err = float(np.linalg.norm(ctx.robot.palm_pose().pos - dest))

@@ -1,0 +1,50 @@
+"""The hold's finger goals are in motor units: after a TorqueSwitch breakaway the
+motor has turned past the inner angle, and a goal computed from the inner angle
+would open the distal links (it did: the phone and the hammer slipped out in the
+carry). Checked against the sim hand's own clutch model."""
+
+import numpy as np
+import pytest
+
+from control.primitives.common import motor_position
+from control.primitives.transport import squeeze
+from hal.hand import FingerStatus, HandCommand, HandMode, HandState
+from sim_driver.hand_model import BREAKAWAY_GAIN, HandModel
+
+
+def _hand(inner, outer, breakaway):
+    return HandState(inner=np.array(inner), outer=np.array(outer), spread=0.0,
+                     status=(FingerStatus.STALLED,) * 3 + (FingerStatus.REACHED,), breakaway=tuple(breakaway))
+
+
+def test_before_breakaway_the_motor_is_at_the_inner_angle():
+    h = _hand([1.2, 1.5, 0.3], [0.4, 0.5, 0.1], [False] * 3)
+    assert motor_position(h) == pytest.approx([1.2, 1.5, 0.3])
+
+
+def test_after_breakaway_the_motor_is_past_it_by_the_distals_advance():
+    # broke away at inner 1.5 (distal 0.5 coupled); the distal went on to 0.8:
+    # the motor turned 0.3 / (125 / 93.75) further
+    h = _hand([1.5, 1.5, 1.5], [0.8, 0.5, 0.8], [True, False, True])
+    m = motor_position(h)
+    assert m[0] == pytest.approx(1.5 + 0.3 / BREAKAWAY_GAIN) and m[1] == pytest.approx(1.5)
+
+
+def test_the_sim_clutch_puts_the_distal_where_the_motor_position_says():
+    """Inverse of the sim hand's own model: drive a motor past breakaway, read the
+    joints back through motor_position."""
+    model = HandModel()
+    b, setpoint = 1.4, 1.6  # the distal short of its 48 deg stop
+    model.breakaway[0], model.break_at[0] = True, b
+    model.motors[0].setpoint = setpoint
+    inner_t, distal_t = model._finger_targets(0, model.motors[0], b, 0.0, 0.0)
+    h = _hand([inner_t, 1.0, 1.0], [distal_t, 1.0 / 3, 1.0 / 3], [True, False, False])
+    assert motor_position(h)[0] == pytest.approx(setpoint)
+
+
+def test_the_hold_never_opens_a_finger_that_broke_away():
+    h = _hand([1.5, 1.5, 1.5], [0.84, 0.84, 0.84], [True] * 3)
+    state = type("S", (), {"robot": type("R", (), {"hand": h})()})()
+    cmd: HandCommand = squeeze(state, 1.5, 0.25, motor_position(h))
+    assert cmd.mode[0] == HandMode.POSITION
+    assert np.all(np.asarray(cmd.value[:3]) > motor_position(h))  # goals ahead of the motors: closing
