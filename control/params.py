@@ -66,7 +66,12 @@ def parse(cls: type[T], raw: Any, prefix: str = "params") -> T:
             if not isinstance(v, (list, tuple)) or len(v) != n:
                 raise ParamError(f"{prefix}.{name}: expected a list of {n} numbers, got {v!r}")
             out[name] = tuple(_check_number(f"{name}[{i}]", x, md["lo"], md["hi"], prefix) for i, x in enumerate(v))
-        elif isinstance(default, (int, float)) or default is None:
+        elif isinstance(default, int):  # a count: an integer (10 or 10.0), not 10.5
+            x = _check_number(name, v, md.get("lo"), md.get("hi"), prefix)
+            if x != int(x):
+                raise ParamError(f"{prefix}.{name}: expected a whole number, got {v!r}")
+            out[name] = int(x)
+        elif isinstance(default, float) or default is None:
             out[name] = _check_number(name, v, md.get("lo"), md.get("hi"), prefix)
         elif isinstance(default, str):
             if not isinstance(v, str):

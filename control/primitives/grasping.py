@@ -179,7 +179,6 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
         i = lagging[0]
         return Outcome(False, "grasp", f"fingers closed on nothing: F3 and F{2 - i} closed fully, "
                        f"F{i + 1} stopped at {inner[i]:.2f} rad (jammed?)", _m(sw, max_force, state))
-    ctx.memory["grasp_inner"] = state.robot.hand.inner.copy()
     # the motors' positions, the base of the hold's goals (after a breakaway, past the inner angle)
     ctx.memory["grasp_motor"] = motor_position(state.robot.hand)
     ctx.memory["grasp_palm_pos"] = robot.palm_pose().pos.copy()  # the object still on the surface

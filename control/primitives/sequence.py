@@ -17,13 +17,12 @@ from control.primitives.common import (
     Prim,
     StrainWatch,
     finger_cmd,
-    hold_for,
     measure_free_force,
     move_to_pose,
 )
 from control.primitives.grasping import GraspParams, grasping
 from control.primitives.landing import LandParams, landing
-from control.primitives.preshape import auto_grasp_mode, choose_preshape, launch_pose, thin_object
+from control.primitives.preshape import auto_grasp_mode, choose_preshape, fingertip_offset, launch_pose, thin_object
 from control.primitives.release import ReleaseParams, releasing
 from control.primitives.transport import LiftParams, TransportParams, lifting, transporting
 
@@ -77,7 +76,8 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
     if thick_x is not None:
         gp = np.array([thick_x, gp[1], gp[2]])
     if p.station:
-        x, w = grasp_station(per, finger_span=p.station_span, margin=p.station_margin)
+        x, w = grasp_station(per, finger_span=p.station_span, margin=p.station_margin,
+                             min_width=p.thin_part, hold_margin=p.thin_margin)
         gp = np.array([x, gp[1], gp[2]])
         if w < p.local_cage * extent[1]:
             extent = np.array([extent[0], w, extent[2]])
@@ -162,7 +162,11 @@ class PickPlaceParams:
     destination: tuple = param((0.0, 0.0, 0.0), -2.0, 2.0, "palm position to carry to; all zero = offset", size=3)
     offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "carry by this when destination is zero [m]", size=3)
     lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")
-    retries: float = param(1, 0, 3, "after a grasp that missed or a lift that feels no payload (the wrist check: the object is not in the hand), put the hand back down, open, back off and try again from the launch this many times; a retry centres the hand elsewhere from the same perceived pose: at the centre of mass after a station off a protruding part (LaunchParams.avoid_protrusions), else at the station rule's (LaunchParams.station) (an addition to the paper, whose Table 1 counts one attempt: the reply's `attempts` says how many were made)")
+    retries: int = param(1, 0, 3, "after a grasp that missed or a lift that feels no payload (the wrist check: the object is not in the hand), put the hand back down, open, back off and try again from the launch this many times; a retry centres the hand elsewhere from the same perceived pose: at the centre of mass after a station off a protruding part (LaunchParams.avoid_protrusions), else at the station rule's (LaunchParams.station) (an addition to the paper, whose Table 1 counts one attempt: the reply's `attempts` says how many were made; where the perceived shape offers one station only, the retry starts from the same place, the object having maybe moved)")
+    backoff_force: float = param(6.0, 1.0, 30.0, "the retry's put-down stops at this change of the wrist force [N] (something still held touched down)")
+    backoff_strain: float = param(300.0, 20.0, 1500.0, "and at this strain change [counts]; the back-off fails above the grasp's strain limit")
+    backoff_clearance: float = param(0.01, 0.0, 0.05, "the fingertips of the opened pre-shape stay this far above where the grasp had them [m]: the hand rises by the pre-shape's extra reach before it opens")
+    backoff_rise: float = param(0.06, 0.0, 0.2, "then rise this far along the surface normal before the next launch [m]")
 
 
 STAGE_PARAMS = {"launch": LaunchParams, "land": LandParams, "grasp": GraspParams,
@@ -223,18 +227,20 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
     metrics["attempts"] = []
     attempt = 0
     while True:
+        _new_attempt(metrics)
         out, name, state = yield from _attempt(ctx, stages, metrics, state)
         lp = per["launch"]
         metrics["attempts"].append({"stage": name, "reason": out.reason, "station": lp.station,
-                                    "station_cleared": bool(ctx.memory.get("station_cleared"))})
+                                    "station_cleared": bool(ctx.memory.get("station_cleared")),
+                                    "station_x": metrics.get("station_x")})
         if out.success:
             return Outcome(True, "done", "", metrics)
-        if attempt >= int(p.retries) or not _retryable(name, out):
+        if attempt >= p.retries or not _retryable(name, out):
             return Outcome(False, name, out.reason, metrics)
         attempt += 1
-        ok, state = yield from _back_off(ctx, state)
-        if not ok:
-            return Outcome(False, name, out.reason + "; could not back off for a retry", metrics)
+        why, state = yield from _back_off(ctx, p, state, metrics)
+        if why:
+            return Outcome(False, name, f"{out.reason}; no retry: {why}", metrics)
         # the other station: the centre of mass after one moved off a protruding part,
         # else the station rule (LaunchParams.station)
         if ctx.memory.get("station_cleared"):
@@ -242,8 +248,20 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
         else:
             lp = dataclasses.replace(lp, station=not lp.station)
         per = dict(per, launch=lp)
-        ctx.memory.pop("support", None)  # weighed again from the new launch's free-hand force
         stages[0] = ("launch", lambda s, lp=per["launch"]: launching(ctx, lp, s))
+
+
+_KEEP = ("attempts", "grasp_mode", "max_strain_delta", "max_wrist_force_n")
+
+
+def _new_attempt(metrics: dict) -> None:
+    """Start an attempt's metrics: the earlier attempt's stages move to its entry in
+    `attempts`; the maxima (strain, wrist force) stay, over every attempt."""
+    if metrics.get("stages") and metrics["attempts"]:
+        metrics["attempts"][-1]["stages"] = metrics["stages"]
+    for k in [k for k in metrics if k not in _KEEP]:
+        del metrics[k]
+    metrics["stages"] = {}
 
 
 def _attempt(ctx: Context, stages: list, metrics: dict, state):  # noqa: ANN001, ANN202
@@ -274,35 +292,64 @@ def _retryable(stage: str, out: Outcome) -> bool:
     return stage == "lift" and out.reason.startswith("object not held")
 
 
-def _back_off(ctx: Context, state):  # noqa: ANN001, ANN202
-    """Put down whatever the fingers may still hold, open them to the pre-shape
-    and rise clear of the object: the hand is free for another launch."""
+def _back_off(ctx: Context, p: PickPlaceParams, state, metrics: dict):  # noqa: ANN001, ANN202
+    """Free the hand for another launch: back down to just above where it grasped if
+    it lifted (a part still held touches down), rise by the pre-shape's extra reach
+    so the opening fingertips stay off the surface, open to the pre-shape, rise
+    clear. Strain and wrist force are watched throughout. Returns (why not, state):
+    why is "" when the hand is free."""
     robot = ctx.robot
     per = ctx.perception
     assert per is not None
     n = np.asarray(per["surface_normal"], float)
     rot = robot.palm_pose().rot.copy()
     grasp_pos = ctx.memory.get("grasp_palm_pos")
+    pre = ctx.memory.get("preshape")
+    inner = pre.inner if pre is not None else 0.7
     ff = ForceFilter(ctx.dt)
-    f0 = None
+    sw = StrainWatch(p.backoff_strain, 4095.0)
+    f0 = np.zeros(3)
     for _ in range(15):
         f0 = ff.update(state, robot.ft_rotation()).copy()
+        sw.record_ref(state, 15)
         state = yield Action(xdot=np.zeros(6))
 
     def touched(s) -> bool:  # noqa: ANN001
-        return bool(np.linalg.norm(ff.update(s, robot.ft_rotation()) - f0) > 4.0)
+        sw.update(s)
+        return bool(sw.contact.any() or np.linalg.norm(ff.update(s, robot.ft_rotation()) - f0) > p.backoff_force)
 
-    if grasp_pos is not None and float(np.dot(robot.palm_pose().pos - grasp_pos, n)) > 0.01:
-        try:  # back down to just above where it grasped: a part still held touches down
-            yield from move_to_pose(ctx, np.asarray(grasp_pos) + n * 0.008, rot, speed=0.06,
-                                    timeout_s=6.0, guard=touched)
+    def report(why: str = "") -> str:
+        metrics["max_strain_delta"] = list(np.maximum(metrics.get("max_strain_delta", [0.0] * 3), sw.max_delta))
+        metrics["attempts"][-1]["backoff_max_strain_delta"] = sw.max_delta.tolist()
+        return why
+
+    # how much deeper the fingertips reach at the pre-shape than now (the palm fixed)
+    extra = max(0.0, fingertip_offset(inner)[1] - float(np.mean(
+        (robot.fingertips() - robot.palm_pose().pos) @ robot.palm_pose().rot[:, 2])))
+    here = robot.palm_pose().pos
+    if grasp_pos is not None and float(np.dot(here - grasp_pos, n)) > extra + p.backoff_clearance + 0.01:
+        target = np.asarray(grasp_pos) + n * (extra + p.backoff_clearance)
+        try:  # lifted: back down, guarded
+            yield from move_to_pose(ctx, target, rot, speed=0.05, timeout_s=8.0, guard=touched)
         except GuardTripped:
             pass
-    pre = ctx.memory.get("preshape")
-    inner = pre.inner if pre is not None else 0.7
-    hand = finger_cmd((inner,) * 3, state.robot.hand.spread, 0.8, 1.0)
-    state = yield from hold_for(1.2, hand=hand)
-    up = robot.palm_pose().pos + n * 0.06
-    ok = yield from move_to_pose(ctx, up, rot, speed=0.08, tol=0.01, timeout_s=4.0)
+    else:  # on the surface (a grasp that closed on nothing): up by the extra reach first
+        target = here + n * (extra + p.backoff_clearance)
+        yield from move_to_pose(ctx, target, rot, speed=0.05, tol=0.003, timeout_s=4.0)
     state = yield Action(xdot=np.zeros(6))
-    return ok, state
+    if float(np.max(sw.max_delta)) > 1500.0:
+        return report("strain above the limit while backing off"), state
+    hand = finger_cmd((inner,) * 3, state.robot.hand.spread, 0.8, 1.0)
+    t0 = state.robot.t
+    while state.robot.t - t0 < 1.2:  # open, watching the strain
+        sw.update(state)
+        if float(np.max(sw.max_delta)) > 1500.0:
+            return report("strain above the limit while opening"), state
+        state = yield Action(xdot=np.zeros(6), hand=hand)
+        hand = None
+    ok = yield from move_to_pose(ctx, robot.palm_pose().pos + n * p.backoff_rise, rot, speed=0.08,
+                                 tol=0.01, timeout_s=4.0)
+    state = yield Action(xdot=np.zeros(6))
+    for k in ("grasp_palm_pos", "grasp_motor", "support", "f_free"):
+        ctx.memory.pop(k, None)  # the next attempt's own
+    return report("" if ok else "could not rise clear of the object"), state

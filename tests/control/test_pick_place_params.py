@@ -30,8 +30,16 @@ def test_defaults_are_auto():
     ({"grasp": [1, 2]}, "params.grasp"),
     ({"stages": {}}, "params"),
     ({"grasp_mode": "squeeze"}, "params.grasp_mode"),
+    ({"retries": 1.5}, "params.retries"),  # a count: a whole number
+    ({"retries": 4}, "params.retries"),
+    ({"grasp": {"waypoints": 2.5}}, "params.grasp.waypoints"),
 ])
 def test_bad_stage_params_name_the_field(raw, where):
     with pytest.raises(ParamError) as exc:
         stage_params(raw)
     assert where in str(exc.value)
+
+
+def test_a_whole_float_is_a_count():
+    p, per = stage_params({"retries": 2.0, "grasp": {"waypoints": 8.0}})
+    assert p.retries == 2 and isinstance(p.retries, int) and per["grasp"].waypoints == 8

@@ -41,6 +41,22 @@ def test_a_retry_backs_off_and_grasps_again_at_the_other_station(hammer):
     # the second attempt launched, landed and grasped again (it got at least to the lift)
     assert att[1]["stage"] in ("lift", "transport", "release", "done"), att[1]
     assert max(reply["metrics"]["max_strain_delta"]) < 1500  # never driven into the table
+    # the back-off came down to the grasp's height and opened without pushing the tips into it
+    assert max(att[0]["backoff_max_strain_delta"]) < 300
+    # each attempt's stages are its own: the first's are kept in its entry
+    assert att[0]["stages"]["lift"]["success"] is False and "launch" in reply["metrics"]["stages"]
+
+
+def test_a_grasp_that_closed_on_nothing_backs_off_without_digging_the_tips_in():
+    """The pen (9 mm) slips under the closing tips: "missed it", the hand on the table,
+    the fingers at 2.0 rad. Opening to the pre-shape there would drive the tips 5 cm
+    into the table; the back-off rises by the pre-shape's extra reach first."""
+    pen = Loopback(SimDriver(object="pen"), Engine())
+    pen.reset(object="pen", seed=trial_seed(0, "pen", 0))
+    reply = pen.run("pick_and_place", {})
+    att = reply["metrics"]["attempts"]
+    assert att[0]["stage"] == "grasp" and "missed" in att[0]["reason"]
+    assert len(att) == 2 and max(att[0]["backoff_max_strain_delta"]) < 300
 
 
 def test_a_failure_that_is_not_a_lost_grasp_is_not_retried(hammer):
