@@ -53,6 +53,7 @@ class GraspParams:
     closed_tol: float = param(0.03, 0.0, 0.5, "fail when F3 and F1 or F2 end within this of final_inner [rad] (they closed all the way, holding nothing) while the third is jam_gap short (a jammed finger); 0 = no check")
     jam_gap: float = param(0.5, 0.05, 2.0, "see closed_tol [rad]")
     k_hold: float = param(2.0, 0.0, 20.0, "hold the palm's position across its normal and its orientation at this gain [1/s] (0 = pure velocity: the arm may creep)")
+    pair_torque_scale: float = param(0.6, 0.2, 1.0, "F1's and F2's torque limits relative to F3's when the launch closed the cup's spread (LaunchParams.avoid_protrusions: F1 and F2 side by side against F3 alone), so the pair does not drive F3's fingertip past its strain range (hammer in-process, 16 seeds: max strain 625-1330 counts, median 665, against 547-1419, median 925, and 16/16 against 15/16); 1 = the same limits")
     feedforward: bool = param(True, doc="add the fingertips' own approach rate to the hand velocity, so the tips stay on the surface as the fingers curl (an addition to the paper)")
 
 
@@ -79,7 +80,9 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
     wp = 0
     stopped = np.zeros(3, dtype=bool)
     goal = targets[0].copy()
-    cmd = finger_cmd(goal, spread, p.finger_speed, p.finger_torque)
+    pair = np.array([p.pair_torque_scale, p.pair_torque_scale, 1.0]) if ctx.memory.get("station_cleared") \
+        else np.ones(3)
+    cmd = finger_cmd(goal, spread, p.finger_speed, pair * p.finger_torque)
     t0 = state.robot.t
     max_force = 0.0
     phase = "close"
@@ -118,7 +121,7 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
                     stopped[i] = True  # this finger is on the object
                     if not p.push_on_contact:
                         goal[i] = h.inner[i] + (0.15 if p.mode == "pinch" else 0.0)
-                    cmd = finger_cmd(goal, spread, p.finger_speed, _torques(p, stopped))
+                    cmd = finger_cmd(goal, spread, p.finger_speed, pair * _torques(p, stopped))
             blocked = all(stuck)
             if stopped.all() and (not p.push_on_contact or blocked):
                 if p.mode == "pinch":
@@ -127,7 +130,7 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
                     phase = "envelop"
                     f_t = p.envelop_push
                     goal = np.full(3, p.final_inner + 0.3)
-                    cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, p.envelop_torque)
+                    cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, pair * p.envelop_torque)
                 t_phase = state.robot.t
             else:
                 moving = [i for i in range(3) if p.push_on_contact or not stopped[i]]
@@ -143,7 +146,7 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
                                 phase = "envelop"
                                 f_t = p.envelop_push
                                 goal = np.full(3, p.final_inner + 0.3)
-                                cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, p.envelop_torque)
+                                cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, pair * p.envelop_torque)
                             t_phase = state.robot.t
                         else:
                             return Outcome(False, "grasp", "fingers closed without touching the object (missed it)",
@@ -151,7 +154,7 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
                     else:
                         for i in moving:
                             goal[i] = targets[wp][i]
-                        cmd = finger_cmd(goal, spread, p.finger_speed, _torques(p, stopped))
+                        cmd = finger_cmd(goal, spread, p.finger_speed, pair * _torques(p, stopped))
         elif phase in ("squeeze", "envelop"):
             settled = all(s in (FingerStatus.REACHED, FingerStatus.STALLED) for s in h.status[:3])
             if state.robot.t - t_phase > 0.4 and (settled or state.robot.t - t_phase > 3.0):

@@ -92,3 +92,14 @@ def test_an_object_without_a_protruding_part_is_grasped_at_its_centre_of_mass():
     reply = pipe.run("launch", {})
     assert reply["success"] and reply["metrics"]["station_cleared"] is False
     assert reply["metrics"]["station_x"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_off_a_protruding_part_the_pair_does_not_overload_f3(hammer):
+    """With the spread closed F1 and F2 push side by side against F3 alone; at equal
+    torque limits the pair drove F3's fingertip to 1382 counts on this seed (and past
+    the 1500-count limit through the service). At pair_torque_scale 0.6 it stays low."""
+    hammer.reset(object="hammer", seed=trial_seed(0, "hammer", 0))
+    reply = hammer.run("pick_and_place", {"params": {"retries": 0}})
+    assert reply["success"], reply["reason"]
+    assert reply["metrics"]["attempts"][0]["station_cleared"] is True
+    assert max(reply["metrics"]["max_strain_delta"]) < 1000
