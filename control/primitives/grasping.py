@@ -53,7 +53,7 @@ class GraspParams:
     closed_tol: float = param(0.03, 0.0, 0.5, "fail when F3 and F1 or F2 end within this of final_inner [rad] (they closed all the way, holding nothing) while the third is jam_gap short (a jammed finger); 0 = no check")
     jam_gap: float = param(0.5, 0.05, 2.0, "see closed_tol [rad]")
     k_hold: float = param(2.0, 0.0, 20.0, "hold the palm's position across its normal and its orientation at this gain [1/s] (0 = pure velocity: the arm may creep)")
-    pair_torque_scale: float = param(0.6, 0.2, 1.0, "F1's and F2's torque limits relative to F3's when the launch closed the cup's spread (LaunchParams.avoid_protrusions: F1 and F2 side by side against F3 alone), so the pair does not drive F3's fingertip past its strain range (hammer in-process, 16 seeds: max strain 625-1330 counts, median 665, against 547-1419, median 925, and 16/16 against 15/16); 1 = the same limits")
+    pair_torque_scale: float = param(0.6, 0.2, 1.0, "F1's and F2's torque limits relative to F3's when the launch closed the cup's spread (LaunchParams.avoid_protrusions: F1 and F2 side by side against F3 alone), so the pair does not drive F3's fingertip past its strain range (hammer in-process, 16 seeds: max strain 625-1330 counts, median 665, against 544-1419, median 958 at 1.0, and 16/16 against 15/16: tools/batch_trials.py hammer --indices 0,5,23,44,1,51,39,8,2,3,4,6,13,25,29,35); 1 = the same limits")
     feedforward: bool = param(True, doc="add the fingertips' own approach rate to the hand velocity, so the tips stay on the surface as the fingers curl (an addition to the paper)")
 
 
