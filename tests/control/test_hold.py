@@ -43,8 +43,13 @@ def test_the_sim_clutch_puts_the_distal_where_the_motor_position_says():
 
 
 def test_the_hold_never_opens_a_finger_that_broke_away():
-    h = _hand([1.5, 1.5, 1.5], [0.84, 0.84, 0.84], [True] * 3)
+    """The old bug: goals from the inner angles (1.5 + 0.25) lay behind motors that
+    had turned past them (F1 and F3 here), which opens their distal links."""
+    h = _hand([1.5, 1.5, 1.5], [0.84, 0.5, 0.84], [True, False, True])
     state = type("S", (), {"robot": type("R", (), {"hand": h})()})()
-    cmd: HandCommand = squeeze(state, 1.5, 0.25, motor_position(h))
+    cmd: HandCommand = squeeze(state, 1.5, 0.25)  # no remembered grasp: from the hand now
     assert cmd.mode[0] == HandMode.POSITION
-    assert np.all(np.asarray(cmd.value[:3]) > motor_position(h))  # goals ahead of the motors: closing
+    goals = np.asarray(cmd.value[:3])
+    assert goals[0] > 1.5 + 0.25 + 0.1 and goals[2] > 1.5 + 0.25 + 0.1  # past the motors, not the inner angles
+    assert goals[1] == pytest.approx(1.75)  # a finger that did not break away: inner + advance
+    assert np.all(goals > motor_position(h))  # closing on every finger
