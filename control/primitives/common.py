@@ -174,7 +174,9 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
 
     The integral (clipped to `i_limit`) takes up what the velocity loop leaves,
     e.g. a payload's weight; with `i_after_cap` it is added after the speed cap,
-    so a heavy payload cannot stall the hand with the capped demand. `gain` [1/s]
+    so a heavy payload cannot stall the hand with the capped demand, and it
+    integrates only while the P demand is under the cap (no wind-up over a long
+    move: the hand moves at `speed`). `gain` [1/s]
     sets how fast the last centimetres close (time constant 1/gain). `support`
     carries a held payload's weight. `guard(state)` True stops the move by
     raising GuardTripped (a guarded move)."""
@@ -191,11 +193,21 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
             return False
         if guard is not None and guard(state):
             raise GuardTripped("contact")
-        # the integral takes up what the velocity loop leaves (e.g. a payload's weight)
-        integral = np.clip(integral + e * ctx.dt, -i_limit, i_limit)
+        # the integral takes up what the velocity loop leaves (e.g. a payload's weight);
+        # with i_after_cap only where the P demand is under the cap (conditional
+        # integration): integrating a long move's error drove the hand at up to
+        # speed + ki * i_limit (a transport asked for 0.10 m/s ran at 0.15-0.25 m/s
+        # and stopped hard at the destination, shaking a cellphone out of the hand)
         if i_after_cap:
+            de = e * ctx.dt
+            if np.linalg.norm(k * e[:3]) > speed:
+                de[:3] = 0.0
+            if np.linalg.norm(k * e[3:]) > ang_speed:
+                de[3:] = 0.0
+            integral = np.clip(integral + de, -i_limit, i_limit)
             v, w = k * e[:3], k * e[3:]
         else:
+            integral = np.clip(integral + e * ctx.dt, -i_limit, i_limit)
             v = k * e[:3] + ki * integral[:3]
             w = k * e[3:] + ki * integral[3:]
         nv, nw = np.linalg.norm(v), np.linalg.norm(w)

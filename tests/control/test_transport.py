@@ -1,0 +1,39 @@
+"""The transport moves the hand at the speed it is given and stops at the destination.
+
+In-process (sim driver + controller engine, the same messages as the service). The
+pose integral that takes up a payload's sag used to integrate a long move's whole
+error and add it past the speed cap: a transport asked for 0.10 m/s ran at up to
+0.2 m/s and overshot (common.move_to_pose: conditional integration)."""
+
+import numpy as np
+import pytest
+
+from control.engine import Engine
+from sim_driver.driver import SimDriver
+from sim_driver.loopback import Loopback
+
+
+@pytest.mark.parametrize("speed", [0.05, 0.10])
+def test_transport_keeps_to_its_speed_and_stops_at_the_destination(speed):
+    lb = Loopback(SimDriver(object="pipe"), Engine())
+    lb.reset(object="pipe", seed=0)
+    d = lb.driver
+    d.activate()
+    lb.tick()
+    offset = np.array([0.0, 0.20, 0.0])
+    start = d.data.site("hand/palm").xpos.copy()  # the robot's own palm: not the object's truth
+    goal = lb.engine.start("transport", {"params": {"offset": offset.tolist(), "speed": speed}})
+    window = 20  # ticks: the speed over 40 ms
+    track, t0 = [start], d.time()
+    while lb.engine.result(goal) is None and d.time() - t0 < 30:
+        lb.tick()
+        track.append(d.data.site("hand/palm").xpos.copy())
+    track = np.array(track)
+    vmax = float(np.max(np.linalg.norm(track[window:] - track[:-window], axis=1))) / (window * d.control_period)
+    along_max = float(np.max((track - start) @ (offset / np.linalg.norm(offset))))
+    reply = lb.engine.result(goal)
+    assert reply is not None and reply["success"], reply
+    end = d.data.site("hand/palm").xpos
+    assert np.linalg.norm(end - (start + offset)) < 0.01
+    assert along_max < np.linalg.norm(offset) + 0.005, f"overshot the destination by {along_max - 0.2:.3f} m"
+    assert vmax < 1.15 * speed, f"palm at {vmax:.3f} m/s, asked for {speed}"
