@@ -241,9 +241,16 @@ def robot_parts(
     )
 
 
+#: noslip_iterations: MuJoCo's soft contacts let an object held by friction creep
+#: (the friction force needs a small slip velocity to exist): a cellphone pinched
+#: at its edges slid out of the hand 1-2 s after the lift, its fingertip contact
+#: forces falling from 8.6 to 4.5 N with the fingers still, where real fingertips
+#: hold it. The no-slip pass removes that drift. Cellphone trials 0, 1, 4, 8, 14
+#: and 22 in-process (tools/batch_trials.py; lost in the carry without it): 6/6
+#: held with two iterations, 5/6 with one.
 OPTION = (
     '<option timestep="{timestep}" integrator="implicitfast" cone="elliptic" impratio="10" '
-    'gravity="0 0 -9.81"/>'
+    'noslip_iterations="2" gravity="0 0 -9.81"/>'
 )
 
 
