@@ -53,3 +53,24 @@ def test_the_hold_never_opens_a_finger_that_broke_away():
     assert goals[0] > 1.5 + 0.25 + 0.1 and goals[2] > 1.5 + 0.25 + 0.1  # past the motors, not the inner angles
     assert goals[1] == pytest.approx(1.75)  # a finger that did not break away: inner + advance
     assert np.all(goals > motor_position(h))  # closing on every finger
+
+
+def test_a_cellphone_held_by_its_edges_does_not_creep_out_of_the_hand():
+    """In-process, cellphone trial 0: held by F1 and F3 at its edges after the lift,
+    the phone used to creep out of the fingertips (MuJoCo's soft friction needs a
+    slip velocity; the contact forces fell from 8.6 to 4.5 N in 2 s with the fingers
+    still) and fell 0.3 s into the transport. With the no-slip pass
+    (robot_model/mjcf.py) it is carried and set down where it was carried."""
+    from control.engine import Engine
+    from evaluation.trials import DEFAULT_OFFSET, PLACE_TOLERANCE_M, REST_TOLERANCE_M, trial_seed
+    from sim_driver.driver import SimDriver
+    from sim_driver.loopback import Loopback
+
+    lb = Loopback(SimDriver(object="cellphone"), Engine())
+    trial = lb.reset(object="cellphone", seed=trial_seed(0, "cellphone", 0))
+    start = np.array(trial["true"]["pos"])
+    reply = lb.run("pick_and_place", {"params": {"retries": 0}})
+    assert reply["success"], f"{reply['stage']}: {reply['reason']}"
+    moved = lb.driver.object_pose()[0] - start  # the truth, to score: never seen by the controller
+    err = float(np.linalg.norm(moved[:2] - np.array(DEFAULT_OFFSET)[:2]))
+    assert err < PLACE_TOLERANCE_M and abs(moved[2]) < REST_TOLERANCE_M, (err, moved)
