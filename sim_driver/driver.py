@@ -66,6 +66,8 @@ class PerceptionError:
     position_m: tuple[float, float] = (0.01, 0.02)
     orientation_deg: tuple[float, float] = (5.0, 10.0)
     surface_height_m: tuple[float, float] = (0.0, 0.0)
+    #: the perceived surface normal tilted further, about a random horizontal axis [deg]
+    surface_tilt_deg: tuple[float, float] = (0.0, 0.0)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> PerceptionError:
@@ -73,12 +75,12 @@ class PerceptionError:
             return cls()
         if not isinstance(d, dict):
             raise ValueError("perception_error: expected a map")
-        allowed = {"position_m", "orientation_deg", "surface_height_m"}
+        allowed = {"position_m", "orientation_deg", "surface_height_m", "surface_tilt_deg"}
         unknown = set(d) - allowed
         if unknown:
             raise ValueError(f"perception_error: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
         out = {}
-        limits = {"position_m": 0.1, "orientation_deg": 45.0, "surface_height_m": 0.05}
+        limits = {"position_m": 0.1, "orientation_deg": 45.0, "surface_height_m": 0.05, "surface_tilt_deg": 20.0}
         for k, v in d.items():
             if (not isinstance(v, (list, tuple)) or len(v) != 2
                     or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
@@ -451,6 +453,8 @@ class SimDriver(Driver):
         mujoco.mju_quat2Mat(rot, perceived_q)
         normal = rot.reshape(3, 3)[:, 2]
         dz = rng.uniform(*err.surface_height_m) * rng.choice([-1.0, 1.0])
+        if err.surface_tilt_deg[1] > 0:  # drawn only when asked: other trials keep their draws
+            normal = _tilt(rng, normal, err.surface_tilt_deg)
         surface_point = perceived_p + np.array([0, 0, spec.lowest_point_z(perceived_q) + dz])
         self.trial = {
             "object": spec.name,
@@ -468,6 +472,17 @@ class SimDriver(Driver):
             self.data.ctrl[self._arm_act] = self._brake_torque()
             mujoco.mj_step(self.model, self.data)
         self._sense()
+
+
+def _tilt(rng: np.random.Generator, normal: np.ndarray, deg: tuple[float, float]) -> np.ndarray:
+    """`normal` rotated by an angle in `deg` about a random axis perpendicular to it."""
+    a = rng.normal(size=3)
+    axis = np.cross(normal, a)
+    axis /= np.linalg.norm(axis)
+    theta = math.radians(rng.uniform(*deg))
+    # Rodrigues, axis perpendicular to normal
+    out = normal * math.cos(theta) + np.cross(axis, normal) * math.sin(theta)
+    return out / np.linalg.norm(out)
 
 
 def _perturb(rng: np.random.Generator, p: np.ndarray, q: np.ndarray,

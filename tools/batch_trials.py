@@ -19,6 +19,7 @@ ap.add_argument("--start", type=int, default=0)
 ap.add_argument("--seed", type=int, default=0)
 ap.add_argument("--indices", default="", help="comma-separated trial indices instead of --start/--n")
 ap.add_argument("--primitive", default="pick_and_place")
+ap.add_argument("--perception-error", default="", help="JSON, as grasp-hal eval's (default the paper's)")
 ap.add_argument("--params", default="{}", help="pick_and_place params (JSON), e.g. '{\"grasp\": {\"f_attract\": 4}}'")
 a = ap.parse_args()
 for obj in a.objects.split(","):
@@ -28,7 +29,7 @@ for obj in a.objects.split(","):
         indices = [int(x) for x in a.indices.split(",")] if a.indices else range(a.start, a.start + a.n)
         for i in indices:
             seed = trial_seed(a.seed, obj, i)
-            tr = lb.reset(object=obj, seed=seed)
+            tr = lb.reset(object=obj, seed=seed, **({"perception_error": json.loads(a.perception_error)} if a.perception_error else {}))
             z0 = np.array(tr["true"]["pos"])
             t = time.time()
             params = dict(json.loads(a.params), **({"grasp_mode": mode} if mode else {}))

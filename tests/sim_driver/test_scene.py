@@ -128,6 +128,24 @@ def test_reset_trial_perception_error_matches_the_real_system() -> None:
     assert again["perceived"] == first["perceived"] and again["true"] == first["true"]
 
 
+def test_surface_error_moves_and_tilts_only_the_perceived_surface() -> None:
+    d = make_driver(active=False, object="maglite")
+    plain = d.reset_trial("maglite", seed=3)
+    err = {"position_m": [0.01, 0.02], "orientation_deg": [5, 10],
+           "surface_height_m": [0.004, 0.005], "surface_tilt_deg": [6, 8]}
+    tilted = d.reset_trial("maglite", seed=3, perception_error=err)
+    # the object and its perceived pose are the same trial: only the surface differs
+    assert tilted["true"] == plain["true"] and tilted["perceived"] == plain["perceived"]
+    n0, n1 = np.array(plain["surface"]["normal"]), np.array(tilted["surface"]["normal"])
+    angle = math.degrees(math.acos(np.clip(n0 @ n1, -1, 1)))
+    assert 6 - 1e-6 <= angle <= 8 + 1e-6
+    assert np.linalg.norm(n1) == pytest.approx(1.0)
+    dz = tilted["surface"]["point"][2] - plain["surface"]["point"][2]
+    assert 0.004 - 1e-9 <= abs(dz) <= 0.005 + 1e-9
+    with pytest.raises(ValueError, match="surface_tilt_deg"):
+        d.reset_trial("maglite", seed=3, perception_error={"surface_tilt_deg": [0, 30]})
+
+
 # ------------------------------------------------------ bad object specs
 
 
