@@ -51,12 +51,15 @@ class Action:
         load: a force [N, base frame] the arm must supply at the wrist F/T sensor beyond
             its own model (a held payload's weight, as the wrist measures it), added to
             the computed torque as J^T load; None = none.
+        perceive: ask the perception source to look again; a fresh scene, when one
+            comes, replaces the goal's `Context.perception` between two ticks.
     """
 
     xdot: np.ndarray | None = None
     point: np.ndarray | None = None
     hand: HandCommand | None = None
     load: np.ndarray | None = None
+    perceive: bool = False
 
 
 @dataclass
@@ -78,6 +81,7 @@ class Context:
     dt: float
     memory: dict[str, Any] = field(default_factory=dict)  # shared between the stages of a sequence
     last_t: float = 0.0  # robot time of the newest state the primitive was sent [s]
+    look_open: bool = False  # a fresh look (Action.perceive) may replace `perception` now
 
     def record(self, stage: str | None = None, **values: Any) -> None:
         """Add to this tick's row of the stage's time series (a call with `t` starts a row).
@@ -112,6 +116,7 @@ class Goal:
     outcome: Outcome | None = None
     cancel_reason: str | None = None
     ran: bool = False  # has seen an ACTIVE tick
+    fresh_perception: dict[str, Any] | None = None  # a look asked for, applied at the next tick
 
 
 class Engine:
@@ -135,6 +140,9 @@ class Engine:
         self._hand_cmd: HandCommand | None = None
         self.last_state: StateMsg | None = None
         self.perception: dict[str, Any] | None = None
+        #: called with the goal id when a primitive asks to look again (Action.perceive);
+        #: it must not block: the answer comes back through `deliver_perception`
+        self.perceiver: Callable[[str], None] | None = None
 
     # ------------------------------------------------------------ requests
 
@@ -196,6 +204,20 @@ class Engine:
 
     def series(self, goal_id: str) -> dict[str, list[Any]] | None:
         return self._series.get(goal_id)
+
+    def deliver_perception(self, goal_id: str, msg: dict[str, Any]) -> bool:
+        """A fresh perceived scene for the goal that asked for it (thread-safe); it
+        replaces the goal's perception at its next tick. False if that goal is not
+        running any more. Raises ValueError for a malformed scene."""
+        from control.perception import parse_perception
+
+        parsed = parse_perception(msg)
+        with self._lock:
+            goal = self._goal
+            if goal is None or goal.id != goal_id:
+                return False
+            goal.fresh_perception = parsed
+        return True
 
     def _perception_from(self, request: dict[str, Any]) -> dict[str, Any] | None:
         from control.perception import parse_perception
@@ -264,8 +286,16 @@ class Engine:
                 goal.ran = True  # (timing-dependent) tick where it was picked up
                 goal.started_t = state.robot.t
             goal.ctx.last_t = state.robot.t
+            if goal.fresh_perception is not None:
+                with self._lock:  # only while the primitive waits for it: never mid-motion
+                    fresh, goal.fresh_perception = goal.fresh_perception, None
+                if goal.ctx.look_open:
+                    goal.ctx.perception = fresh
             try:
-                return goal.gen.send(state)
+                action = goal.gen.send(state)
+                if action.perceive and self.perceiver is not None:
+                    self.perceiver(goal.id)
+                return action
             except StopIteration as stop:
                 outcome = stop.value if isinstance(stop.value, Outcome) else Outcome(True, "done")
             except Exception as exc:  # a bug in a primitive must not kill the loop

@@ -145,6 +145,8 @@ class ControllerNode:
         self._ppid = os.getppid()
         self._driver_seen = False
         self._supervisor_seen = False
+        self.looks = 0  # fresh looks asked for by primitives (Action.perceive)
+        engine.perceiver = self._look_again
 
     # ------------------------------------------------------------- the tick
 
@@ -396,6 +398,35 @@ class ControllerNode:
             self.engine.perception = parsed
         self.perception_msg = msg
         log.info("perception: %s at %s", msg.get("object"), msg.get("perceived", {}).get("pos"))
+
+    def _look_again(self, goal_id: str) -> None:
+        """A primitive asks for a fresh look (from the tick, so: not here, in a thread)."""
+        self.looks += 1
+        t = threading.Thread(target=self._fetch_look, args=(goal_id,), daemon=True, name="look")
+        t.start()
+
+    def _fetch_look(self, goal_id: str) -> None:
+        try:
+            replies = list(self.session.get(self.keys.perceive, payload=msgpack.packb({}), timeout=1.0))
+        except Exception as exc:
+            log.warning("look again: %s", exc)
+            return
+        for r in replies:
+            if r.ok is None:
+                log.warning("look again: %s", r.err.payload.to_bytes()[:200].decode("utf-8", "replace"))
+                continue
+            msg = decode_reply(r.ok.payload.to_bytes())
+            for k in ("ok", "seq"):
+                msg.pop(k, None)
+            try:
+                used = self.engine.deliver_perception(goal_id, msg)
+            except ValueError as exc:
+                log.warning("look again: bad scene ignored: %s", exc)
+                return
+            log.info("look again (goal %s): %s at %s%s", goal_id, msg.get("object"),
+                     msg.get("perceived", {}).get("pos"), "" if used else " (the goal has ended)")
+            return
+        log.warning("look again: no perception source answers %s", self.keys.perceive)
 
     def _fetch_perception(self, timeout: float = 2.0, replace: bool = False) -> None:
         """The driver's copy of the latest scene (for a restarted controller, a

@@ -367,6 +367,15 @@ class DriverNode:
             return self.perception
         if kind == "reset":
             return self._reset(req)
+        if kind == "perceive":
+            only_keys(req, set(), "perceive")
+            try:
+                scene = self.driver.perceive()
+            except ConfigurationError as exc:
+                raise RequestError("no_perception", str(exc)) from None
+            self.perception = scene
+            self.perception_pub.put(msgpack.packb(scene, use_bin_type=True))
+            return {**scene, "seq": core.seq}
         if kind == "fault":
             return self._fault(req)
         if kind == "object_pose":
@@ -505,6 +514,8 @@ class DriverNode:
                 ("object_pose", k.sim_object_pose),
                 ("video", k.sim_video),
             ]
+        if hasattr(self.driver, "perceive"):
+            served.append(("perceive", k.perceive))
         for kind, key in served:
             self._decl.append(session.declare_queryable(key, self._on_query(kind), complete=True))
         if self.config.supervised:

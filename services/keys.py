@@ -67,6 +67,12 @@ class Keys:
         return self._k("perception")
 
     @property
+    def perceive(self) -> str:
+        """Queryable of the perception source (the sim driver here): look again; the
+        reply is a fresh perceived scene, also published on `perception`."""
+        return self._k("perceive")
+
+    @property
     def events(self) -> str:
         """Controller -> all: msgpack goal events ({"event": "started"|"finished", ...})."""
         return self._k("events")

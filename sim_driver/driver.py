@@ -447,6 +447,43 @@ class SimDriver(Driver):
             self._settle_cycle()
         self.data.time = 0.0
         true_p, true_q = self.object_pose()
+        self.trial = {
+            "object": spec.name,
+            "spec": spec.to_dict(),
+            "seed": seed,
+            "true": {"pos": true_p.tolist(), "quat": true_q.tolist()},
+            **self._perceived_scene(rng, true_p, true_q, err),
+            "frame": "robot base (DH frame 0)",
+        }
+        self._trial_error = err
+        # another look (perceive) draws from its own stream: the trial's draws stay as they were
+        self._look_rng = np.random.default_rng(seed + 2_000_003)
+        self._looks = 0
+        return self.trial
+
+    def perceive(self) -> dict[str, Any]:
+        """Look again: the object where it is now, perceived with a fresh draw of the
+        trial's perception error (what a perception system re-run mid-trial gives).
+
+        Returns the scene (``perceived``, ``surface``) plus ``object``, ``spec``,
+        ``frame`` and ``look`` (1 for the first look after the reset's). Raises
+        ConfigurationError before any trial."""
+        if self.trial is None or self.object_spec is None:
+            raise ConfigurationError("perceive: no trial has been reset yet (reset_trial)")
+        true_p, true_q = self.object_pose()
+        self._looks += 1
+        return {
+            "object": self.trial["object"],
+            "spec": self.trial["spec"],
+            **self._perceived_scene(self._look_rng, true_p, true_q, self._trial_error),
+            "frame": self.trial["frame"],
+            "look": self._looks,
+        }
+
+    def _perceived_scene(self, rng: np.random.Generator, true_p: np.ndarray, true_q: np.ndarray,
+                         err: PerceptionError) -> dict[str, Any]:
+        spec = self.object_spec
+        assert spec is not None
         perceived_p, perceived_q = _perturb(rng, true_p, true_q, err)
         # the perceived surface: under the perceived object, normal = its up axis
         rot = np.zeros(9)
@@ -456,16 +493,10 @@ class SimDriver(Driver):
         if err.surface_tilt_deg[1] > 0:  # drawn only when asked: other trials keep their draws
             normal = _tilt(rng, normal, err.surface_tilt_deg)
         surface_point = perceived_p + np.array([0, 0, spec.lowest_point_z(perceived_q) + dz])
-        self.trial = {
-            "object": spec.name,
-            "spec": spec.to_dict(),
-            "seed": seed,
-            "true": {"pos": true_p.tolist(), "quat": true_q.tolist()},
+        return {
             "perceived": {"pos": perceived_p.tolist(), "quat": perceived_q.tolist()},
             "surface": {"point": surface_point.tolist(), "normal": normal.tolist()},
-            "frame": "robot base (DH frame 0)",
         }
-        return self.trial
 
     def _settle_cycle(self) -> None:
         for _ in range(self.substeps):

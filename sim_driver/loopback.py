@@ -18,6 +18,8 @@ class Loopback:
         self.seq = 0
         if driver.lifecycle.value == "unconfigured":
             driver.configure()
+        # a primitive's "look again" (the service's `perceive` key): the driver's fresh draw
+        engine.perceiver = lambda goal_id: engine.deliver_perception(goal_id, driver.perceive())
 
     def reset(self, **kwargs: Any) -> dict[str, Any]:
         from control.perception import parse_perception

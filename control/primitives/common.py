@@ -270,3 +270,22 @@ def station_keep(robot, pos0: np.ndarray, rot0: np.ndarray, axis: np.ndarray,  #
     if nv > max_speed:
         v *= max_speed / nv
     return np.concatenate([v, np.clip(k_rot * e[3:], -0.2, 0.2)])
+
+
+def look_again(ctx: Context, state: StateMsg, wait_s: float):  # noqa: ANN201
+    """Hold still and ask the perception source for a fresh look (Action.perceive).
+
+    Waits `wait_s` of robot time whatever happens, so that the primitive goes on
+    at the same tick however fast the answer comes (a lockstep trial stays the
+    same trial); a look that comes later is not used. Returns (looked, state):
+    looked is True when the goal's perception was replaced."""
+    before = ctx.perception
+    t0 = state.robot.t
+    ctx.look_open = True
+    try:
+        state = yield Action(xdot=np.zeros(6), perceive=True)
+        while state.robot.t - t0 < wait_s - 1e-9:
+            state = yield Action(xdot=np.zeros(6))
+    finally:
+        ctx.look_open = False  # a later answer is dropped
+    return ctx.perception is not before, state

@@ -17,6 +17,7 @@ from control.primitives.common import (
     Prim,
     StrainWatch,
     finger_cmd,
+    look_again,
     measure_free_force,
     move_to_pose,
 )
@@ -162,11 +163,13 @@ class PickPlaceParams:
     destination: tuple = param((0.0, 0.0, 0.0), -2.0, 2.0, "palm position to carry to; all zero = offset", size=3)
     offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "carry by this when destination is zero [m]", size=3)
     lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")
-    retries: int = param(1, 0, 3, "after a grasp that missed or a lift that feels no payload (the wrist check: the object is not in the hand), put the hand back down, open, back off and try again from the launch this many times; a retry centres the hand elsewhere from the same perceived pose: at the centre of mass after a station off a protruding part (LaunchParams.avoid_protrusions), else at the station rule's (LaunchParams.station) (an addition to the paper, whose Table 1 counts one attempt: the reply's `attempts` says how many were made; where the perceived shape offers one station only, the retry starts from the same place, the object having maybe moved)")
+    retries: int = param(1, 0, 3, "after a grasp that missed or a lift that feels no payload (the wrist check: the object is not in the hand), put the hand back down, open, back off and try again from the launch this many times; a retry centres the hand elsewhere, from a fresh perceived pose when look_again gets one (else the same): at the centre of mass after a station off a protruding part (LaunchParams.avoid_protrusions), else at the station rule's (LaunchParams.station) (an addition to the paper, whose Table 1 counts one attempt: the reply's `attempts` says how many were made; where the perceived shape offers one station only, the retry starts from the same place, the object having maybe moved)")
     backoff_force: float = param(6.0, 1.0, 30.0, "the retry's put-down stops at this change of the wrist force [N] (something still held touched down)")
     backoff_strain: float = param(300.0, 20.0, 1500.0, "and at this strain change [counts]; the back-off fails above the grasp's strain limit")
     backoff_clearance: float = param(0.01, 0.0, 0.05, "the fingertips of the opened pre-shape stay this far above where the grasp had them [m]: the hand rises by the pre-shape's extra reach before it opens")
     backoff_rise: float = param(0.06, 0.0, 0.2, "then rise this far along the surface normal before the next launch [m]")
+    look_again: bool = param(True, doc="before a retry, with the hand backed off, ask the perception source to look again (key `perceive`; the failed attempt may have moved the object); without an answer within look_wait the retry uses the first perceived pose")
+    look_wait: float = param(0.2, 0.02, 2.0, "robot time the hand waits, still, for the fresh look [s] (the same whatever the answer's wall-clock delay, so a lockstep trial stays the same trial)")
 
 
 STAGE_PARAMS = {"launch": LaunchParams, "land": LandParams, "grasp": GraspParams,
@@ -241,6 +244,11 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
         why, state = yield from _back_off(ctx, p, state, metrics)
         if why:
             return Outcome(False, name, f"{out.reason}; no retry: {why}", metrics)
+        if p.look_again:
+            looked, state = yield from look_again(ctx, state, p.look_wait)
+            metrics["attempts"][-1]["looked_again"] = looked
+            if looked:
+                metrics["attempts"][-1]["perceived_pos"] = np.asarray(ctx.perception["pos"]).tolist()
         # the other station: the centre of mass after one moved off a protruding part,
         # else the station rule (LaunchParams.station)
         if ctx.memory.get("station_cleared"):

@@ -43,6 +43,9 @@ def test_a_retry_backs_off_and_grasps_again_at_the_other_station(hammer):
     assert max(reply["metrics"]["max_strain_delta"]) < 1500  # never driven into the table
     # the back-off came down to the grasp's height and opened without pushing the tips into it
     assert max(att[0]["backoff_max_strain_delta"]) < 300
+    # before the retry the hand looked again: a fresh perceived pose, not the first one
+    assert att[0]["looked_again"] is True
+    assert att[0]["perceived_pos"] != hammer.driver.trial["perceived"]["pos"]
     # each attempt's stages are its own: the first's are kept in its entry
     assert att[0]["stages"]["lift"]["success"] is False and "launch" in reply["metrics"]["stages"]
 
@@ -103,3 +106,44 @@ def test_off_a_protruding_part_the_pair_does_not_overload_f3(hammer):
     assert reply["success"], reply["reason"]
     assert reply["metrics"]["attempts"][0]["station_cleared"] is True
     assert max(reply["metrics"]["max_strain_delta"]) < 1000
+
+
+def _look_primitive(ctx, raw):
+    from control.engine import Action, Outcome
+    from control.primitives.common import look_again
+
+    state = yield Action()
+    before = ctx.perception["pos"].copy()
+    looked, state = yield from look_again(ctx, state, 0.1)
+    for _ in range(30):  # a later answer (it comes at tick 60) must not land here
+        state = yield Action(xdot=np.zeros(6))
+    return Outcome(True, "done", "", {"looked": looked, "moved": float(np.linalg.norm(ctx.perception["pos"] - before))})
+
+
+@pytest.mark.parametrize("delay_ticks", [3, 60])
+def test_a_look_replaces_the_perception_only_while_the_primitive_waits(delay_ticks):
+    """look_again waits 0.1 s (50 ticks) of robot time whatever the answer's delay:
+    a look that comes in time replaces the goal's perception, a later one is dropped."""
+    engine = Engine(primitives={"look": _look_primitive})
+    lb = Loopback(SimDriver(object="pipe"), engine)
+    lb.reset(object="pipe", seed=3)
+    pending = []
+    engine.perceiver = lambda goal_id: pending.append([delay_ticks, goal_id])
+    tick = lb.tick
+
+    def tick_and_deliver():
+        tick()
+        for p in list(pending):
+            p[0] -= 1
+            if p[0] == 0:
+                engine.deliver_perception(p[1], lb.driver.perceive())
+                pending.remove(p)
+
+    lb.tick = tick_and_deliver
+    reply = lb.run("look", {})
+    assert reply["success"], reply
+    m = reply["metrics"]
+    if delay_ticks < 50:
+        assert m["looked"] is True and m["moved"] > 0.001
+    else:
+        assert m["looked"] is False and m["moved"] == 0.0

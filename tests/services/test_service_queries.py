@@ -138,6 +138,7 @@ BAD_REQUESTS = {
     "sim/object_pose": [{"x": 1}],
     "driver/status": [{"reset_stats": "no"}],
     "driver/perception": [{"x": 1}],
+    "perceive": [{"x": 1}],
     "controller/status": [{"reset_stats": 1}],
     "health": [{"x": 1}],
 }
@@ -251,6 +252,24 @@ def test_reset_publishes_only_the_perceived_scene(stack):
     pose = c.object_pose()
     np.testing.assert_allclose(pose["pos"], trial["true"]["pos"], atol=1e-3)
     assert c.wait_state(lambda s: True).mode == Mode.IDLE  # a reset leaves the driver IDLE
+
+
+def test_perceive_looks_again_with_a_fresh_error_and_never_the_truth(stack):
+    c = stack.client()
+    _settle(c)
+    trial = c.reset(object="maglite", seed=5)
+    _held(c, trial)
+    looks = [c.query(c.keys.perceive) for _ in range(2)]
+    true_p = np.array(trial["true"]["pos"])
+    for n, look in enumerate(looks, 1):
+        assert "true" not in look and look["object"] == "maglite" and look["look"] == n
+        err = np.linalg.norm(np.array(look["perceived"]["pos"]) - true_p)
+        assert 0.01 - 1e-3 <= err <= 0.02 + 1e-3  # the object has not moved: the paper's error
+    assert looks[0]["perceived"] != trial["perceived"] != looks[1]["perceived"]
+    # the latest look is the scene the controller (and a restarted one) holds now
+    held = _held(c, looks[1])
+    assert "true" not in held
+    assert c.query(c.keys.driver_perception)["perceived"] == looks[1]["perceived"]
 
 
 def _held(c, want: dict, timeout: float = 5.0) -> dict:

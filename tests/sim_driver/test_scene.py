@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 from _sim_helpers import ArmHold, hand_cmd, make_driver, quat_angle_deg
@@ -144,6 +145,26 @@ def test_surface_error_moves_and_tilts_only_the_perceived_surface() -> None:
     assert 0.004 - 1e-9 <= abs(dz) <= 0.005 + 1e-9
     with pytest.raises(ValueError, match="surface_tilt_deg"):
         d.reset_trial("maglite", seed=3, perception_error={"surface_tilt_deg": [0, 30]})
+
+
+def test_perceive_looks_again_at_the_object_where_it_is_now() -> None:
+    d = make_driver(active=False, object="screwdriver")
+    with pytest.raises(ConfigurationError, match="no trial"):
+        d.perceive()
+    trial = d.reset_trial("screwdriver", seed=8)
+    first = d.perceive()
+    d.data.qpos[d._obj_qadr] += 0.03  # the object pushed 3 cm along x (as a failed grasp may)
+    mujoco.mj_forward(d.model, d.data)
+    moved = d.perceive()
+    assert (first["look"], moved["look"]) == (1, 2) and "true" not in moved
+    true_now = np.array(d.object_pose()[0])
+    err = np.linalg.norm(np.array(moved["perceived"]["pos"]) - true_now)
+    assert 0.01 - 1e-9 <= err <= 0.02 + 1e-9  # of the object where it is now, with the trial's error
+    assert first["perceived"] != trial["perceived"]  # a fresh draw
+    # looking does not change the trial's own draws; the same seed gives the same looks
+    again = make_driver(active=False, object="screwdriver")
+    assert again.reset_trial("screwdriver", seed=8)["perceived"] == trial["perceived"]
+    assert again.perceive()["perceived"] == first["perceived"]
 
 
 # ------------------------------------------------------ bad object specs
