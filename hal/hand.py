@@ -70,6 +70,9 @@ class HandRanges:
     finger_torque: float = 1.8  # at the inner joint [N m]; about 15 N at the fingertip
     spread_torque: float = 1.0
     coupling: float = 1.0 / 3.0  # outer = coupling * inner before breakaway
+    #: motor turn per distal-link turn after breakaway, in inner-link units: the motor
+    #: drives the distal alone, 93.75:1 against 125:1 to the inner link
+    motor_per_distal: float = 93.75 / 125.0
 
 
 BH280_GEOMETRY = HandGeometry()
@@ -117,6 +120,19 @@ class HandState:
         FingerStatus.IDLE,
     ) * 4
     breakaway: tuple[bool, bool, bool] = (False, False, False)
+
+    def motor_position(self, ranges: HandRanges = BH280_RANGES) -> FloatArray:
+        """Where the finger motors are, in the unit of a POSITION goal (the inner-link
+        angle the motor would give without breakaway) [rad].
+
+        Before breakaway it is the inner angle. After it the inner link stays where
+        it broke away and the motor has turned on by the distal's advance past its
+        coupled angle: a goal from the inner angle alone is then behind the motor,
+        and holding or squeezing by it opens the distal link."""
+        inner = np.asarray(self.inner, float)
+        past = np.maximum(np.asarray(self.outer, float) - ranges.coupling * inner, 0.0) * ranges.motor_per_distal
+        out: FloatArray = np.where(np.asarray(self.breakaway, bool), inner + past, inner)
+        return out
 
     def __post_init__(self) -> None:
         setattr_ = object.__setattr__
@@ -177,10 +193,11 @@ class HandCommand:
 
     @classmethod
     def hold(cls, state: HandState) -> HandCommand:
-        """Keep every motor where it is."""
+        """Keep every motor where it is (past the inner angle of a finger that broke
+        away: `HandState.motor_position`)."""
         return cls(
             mode=(HandMode.POSITION,) * 4,
-            value=np.array([*state.inner, state.spread]),
+            value=np.array([*state.motor_position(), state.spread]),
         )
 
 

@@ -225,7 +225,8 @@ def decode_state(payload: bytes) -> StateMsg:
     return _state_msg(d, mode, robot)
 
 
-def _robot_state(d: dict, arm: dict, hand: dict, ft: dict, strain: Any, status: Any) -> RobotState:
+def _robot_state(d: dict[str, Any], arm: dict[str, Any], hand: dict[str, Any], ft: dict[str, Any],
+                 strain: Any, status: Any) -> RobotState:
     """The HAL values of a state's fields. `as_vector`, `as_float` and `as_ints` check
     and freeze them as the HAL constructors would, so the values are built `trusted`
     (not checked twice); the lengths the constructors check are checked here, with
@@ -254,7 +255,7 @@ def _robot_state(d: dict, arm: dict, hand: dict, ft: dict, strain: Any, status: 
             status=tuple(map(_STATUSES.__getitem__, status)),  # as_ints: 0..3
             breakaway=breakaway,
         ),
-        strain=StrainReading.trusted(raw=tuple(strain)),  # type: ignore[arg-type]
+        strain=StrainReading.trusted(raw=tuple(strain)),
         ft=Wrench.trusted(
             force=as_vector(field_of(ft, "force", "state.ft"), 3, "state.ft.force"),
             torque=as_vector(field_of(ft, "torque", "state.ft"), 3, "state.ft.torque"),
@@ -262,7 +263,7 @@ def _robot_state(d: dict, arm: dict, hand: dict, ft: dict, strain: Any, status: 
     )
 
 
-def _state_msg(d: dict, mode: Any, robot: RobotState) -> StateMsg:
+def _state_msg(d: dict[str, Any], mode: Any, robot: RobotState) -> StateMsg:
     return StateMsg(
         seq=as_int(field_of(d, "seq", "state"), "state.seq", 0),
         mode=mode,

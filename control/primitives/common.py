@@ -124,24 +124,23 @@ class StrainWatch:
         return d
 
 
-#: Motor turn per distal-link turn once the TorqueSwitch has broken away: the motor
-#: drives the distal link alone, 93.75:1 against 125:1 to the inner link
-#: (robot-facts.md), so in inner-link units a motor radian turns the distal 4/3 rad.
-MOTOR_PER_DISTAL = 93.75 / 125.0
+#: Motor turn per distal-link turn once the TorqueSwitch has broken away (robot-facts.md;
+#: hal.hand.HandRanges.motor_per_distal)
+MOTOR_PER_DISTAL = BH280_RANGES.motor_per_distal
 
 
 def motor_position(hand: HandState, ranges: HandRanges = BH280_RANGES) -> np.ndarray:
-    """Where the finger motors are, in the unit of a POSITION goal (the inner-link angle
-    the motor would give without breakaway) [rad], from the measured joints.
+    """Where the finger motors are, in the unit of a POSITION goal [rad]:
+    `HandState.motor_position` (past the inner angle after a breakaway)."""
+    return hand.motor_position(ranges)
 
-    Before breakaway it is the inner angle. After it the inner link stays where it
-    broke away and the motor has turned on by the distal's advance past its coupled
-    angle: a goal computed from the inner angle alone is then behind the motor, and
-    holding "past the grasp" by it opens the distal links instead of closing them."""
-    inner = np.asarray(hand.inner, float)
-    outer = np.asarray(hand.outer, float)
-    past = np.maximum(outer - ranges.coupling * inner, 0.0) * MOTOR_PER_DISTAL
-    return np.where(np.asarray(hand.breakaway, bool), inner + past, inner)
+
+def halted(state: StateMsg, outcome: Outcome) -> Generator[Action, StateMsg, Outcome]:
+    """End a primitive at a limit: the arm still and every finger motor held where it
+    is (HandCommand.hold), not left driving on toward the goal it had (the command a
+    goal leaves is the one the hand keeps). Returns `outcome`."""
+    yield Action(xdot=np.zeros(6), hand=HandCommand.hold(state.robot.hand))
+    return outcome
 
 
 def finger_cmd(inner: tuple[float, float, float] | np.ndarray, spread: float,

@@ -23,6 +23,7 @@ from control.primitives.common import (
     SensorFault,
     StrainWatch,
     finger_cmd,
+    halted,
     motor_position,
     station_keep,
 )
@@ -103,9 +104,11 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
         f_n = float(np.dot(fw - f_ref, zp))
         max_force = max(max_force, float(np.linalg.norm(fw - f_ref)))
         if np.max(sw.max_delta) > p.strain_limit:
-            return Outcome(False, "grasp", f"strain above limit ({p.strain_limit:g} counts)", _m(sw, max_force, state))
+            return (yield from halted(state, Outcome(
+                False, "grasp", f"strain above limit ({p.strain_limit:g} counts)", _m(sw, max_force, state))))
         if max_force > p.force_limit:
-            return Outcome(False, "grasp", f"wrist force above limit ({p.force_limit:g} N)", _m(sw, max_force, state))
+            return (yield from halted(state, Outcome(
+                False, "grasp", f"wrist force above limit ({p.force_limit:g} N)", _m(sw, max_force, state))))
         if state.robot.t - t0 > p.timeout_s:
             return Outcome(False, "grasp", f"timeout after {p.timeout_s:g} s", _m(sw, max_force, state))
         moved = np.abs(h.inner - prog_q) > p.progress_rad

@@ -55,6 +55,36 @@ def test_the_hold_never_opens_a_finger_that_broke_away():
     assert np.all(goals > motor_position(h))  # closing on every finger
 
 
+def test_holding_the_hand_where_it_is_keeps_the_motors_of_broken_away_fingers():
+    """HandCommand.hold (the engine's command while the driver is not active, and the
+    command a primitive stopped at a limit leaves): at the motors, not the inner angles."""
+    h = _hand([1.5, 1.5, 1.5], [0.84, 0.5, 0.84], [True, False, True])
+    goals = np.asarray(HandCommand.hold(h).value[:3])
+    np.testing.assert_allclose(goals, motor_position(h))
+    assert goals[0] > 1.5 + 0.1 and goals[1] == pytest.approx(1.5)
+
+
+def test_a_grasp_stopped_at_its_strain_limit_leaves_the_fingers_where_they_are():
+    """A grasp aborted at its strain limit must not leave the fingers driving on toward
+    their goals (the command a goal leaves is the one the hand keeps): a limit of 200
+    counts stops the pipe's grasp while the fingers close; half a second later they
+    have not moved on."""
+    from control.engine import Engine
+    from evaluation.trials import trial_seed
+    from sim_driver.driver import SimDriver
+    from sim_driver.loopback import Loopback
+
+    lb = Loopback(SimDriver(object="pipe"), Engine())
+    lb.reset(object="pipe", seed=trial_seed(0, "pipe", 0))
+    reply = lb.run("pick_and_place", {"params": {"retries": 0, "grasp": {"strain_limit": 200}}})
+    assert reply["stage"] == "grasp" and "strain above limit" in reply["reason"], reply["reason"]
+    before = lb.driver.read().hand.motor_position()
+    for _ in range(250):
+        lb.tick()
+    after = lb.driver.read().hand.motor_position()
+    assert np.max(np.abs(after - before)) < 0.02, (before, after)
+
+
 def test_a_cellphone_held_by_its_edges_does_not_creep_out_of_the_hand():
     """In-process, cellphone trial 0: held by F1 and F3 at its edges after the lift,
     the phone used to creep out of the fingertips (MuJoCo's soft friction needs a
