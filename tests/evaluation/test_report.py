@@ -61,3 +61,17 @@ def test_a_success_after_a_retry_is_not_a_first_attempt_success():
     assert o["successes"] == 2 and o["first_attempt_successes"] == 1
     assert o["first_attempt_rate"] == pytest.approx(1 / 3)
     assert "| hammer | 3 | 67 % | 21-94 % | 33 % |" in markdown(build_report(res, {}))
+
+
+def test_eval_surface_error_options_reach_the_perception_error():
+    from evaluation.cli import parse_error
+    from services.cli import parser
+    from sim_driver.driver import PerceptionError
+
+    args = parser().parse_args(["eval", "--surface-error", "0.004", "--surface-tilt-error", "8"])
+    err = parse_error(args)
+    assert err["surface_height_m"] == [0.0, 0.004] and err["surface_tilt_deg"] == [0.0, 8.0]
+    assert err["position_m"] == [0.01, 0.02]  # the paper's, kept
+    assert PerceptionError.from_dict(err).surface_tilt_deg == (0.0, 8.0)  # what sim/reset accepts
+    with pytest.raises(ValueError, match="surface_tilt_deg"):
+        PerceptionError.from_dict({**err, "surface_tilt_deg": [0.0, 25.0]})
