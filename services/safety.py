@@ -123,9 +123,9 @@ def strain_out_of_range(strain: StrainReading, limits: SafetyLimits) -> list[int
     return [i for i, v in enumerate(strain.raw) if not lo <= v <= hi]
 
 
-def _opens(mode: HandMode, value: float, inner: float) -> bool:
-    if mode == HandMode.POSITION:
-        return value < inner - 1e-3
+def _opens(mode: HandMode, value: float, motor: float) -> bool:
+    if mode == HandMode.POSITION:  # a goal behind the motor (past the inner angle after breakaway)
+        return value < motor - 1e-3
     if mode in (HandMode.VELOCITY, HandMode.TORQUE):
         return value < 0
     return mode == HandMode.IDLE
@@ -142,8 +142,9 @@ def guard_hand(
     modes = list(cmd.mode)
     values = np.array(cmd.value, dtype=float)
     stopped = []
+    motor = hand.motor_position()
     for i in bad:
-        if not _opens(modes[i], float(values[i]), float(hand.inner[i])):
+        if not _opens(modes[i], float(values[i]), float(motor[i])):
             modes[i], values[i] = HandMode.VELOCITY, 0.0
             stopped.append(i)
     lo, hi = limits.strain_range

@@ -105,6 +105,13 @@ def test_a_finger_out_of_the_strain_range_stops_closing_but_may_open():
     assert guarded is opening and note == "strain F1 2900 outside 1000..2800: finger opening"
     unchanged, note = guard_hand(closing, robot().hand, StrainReading((2800, 1000, 2048)), LIMITS)
     assert unchanged is closing and note == ""
+    # after a breakaway the motor is past the inner angle: a goal between the two opens the
+    # distal link (it relieves the strain), so it is let through, not stopped
+    broke = HandState(inner=np.array([1.5, 1.5, 1.5]), outer=np.array([0.84, 0.5, 0.5]), spread=1.0,
+                      breakaway=(True, False, False))
+    back = HandCommand(mode=(HandMode.POSITION,) * 4, value=np.array([1.6, 2.0, 2.0, 1.0]))
+    guarded, note = guard_hand(back, broke, StrainReading((2900, 2048, 2048)), LIMITS)
+    assert guarded is back and note == "strain F1 2900 outside 1000..2800: finger opening"
 
 
 def test_safety_limits_are_checked():
