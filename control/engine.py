@@ -51,8 +51,9 @@ class Action:
         load: a force [N, base frame] the arm must supply at the wrist F/T sensor beyond
             its own model (a held payload's weight, as the wrist measures it), added to
             the computed torque as J^T load; None = none.
-        perceive: ask the perception source to look again; a fresh scene, when one
-            comes, replaces the goal's `Context.perception` between two ticks.
+        perceive: ask the perception source to look again, at this tick's state; the
+            fresh scene replaces the goal's `Context.perception` between two ticks if it
+            comes while `Context.look_open` (common.look_again), and is dropped otherwise.
     """
 
     xdot: np.ndarray | None = None
@@ -117,6 +118,7 @@ class Goal:
     cancel_reason: str | None = None
     ran: bool = False  # has seen an ACTIVE tick
     fresh_perception: dict[str, Any] | None = None  # a look asked for, applied at the next tick
+    looks: int = 0  # looks asked for (Action.perceive); an answer names the one it answers
 
 
 class Engine:
@@ -140,9 +142,10 @@ class Engine:
         self._hand_cmd: HandCommand | None = None
         self.last_state: StateMsg | None = None
         self.perception: dict[str, Any] | None = None
-        #: called with the goal id when a primitive asks to look again (Action.perceive);
-        #: it must not block: the answer comes back through `deliver_perception`
-        self.perceiver: Callable[[str], None] | None = None
+        #: called with (goal id, look number, state seq) when a primitive asks to look
+        #: again (Action.perceive) at that state; it must not block: the answer comes
+        #: back through `deliver_perception` with the same look number
+        self.perceiver: Callable[[str, int, int], None] | None = None
 
     # ------------------------------------------------------------ requests
 
@@ -205,16 +208,17 @@ class Engine:
     def series(self, goal_id: str) -> dict[str, list[Any]] | None:
         return self._series.get(goal_id)
 
-    def deliver_perception(self, goal_id: str, msg: dict[str, Any]) -> bool:
-        """A fresh perceived scene for the goal that asked for it (thread-safe); it
-        replaces the goal's perception at its next tick. False if that goal is not
-        running any more. Raises ValueError for a malformed scene."""
+    def deliver_perception(self, goal_id: str, msg: dict[str, Any], look: int) -> bool:
+        """The answer to look number `look` of a goal (thread-safe): it replaces the
+        goal's perception at its next tick if the primitive is still waiting for it
+        (Context.look_open). False if that goal is not running any more or asked for
+        another look since. Raises ValueError for a malformed scene."""
         from control.perception import parse_perception
 
         parsed = parse_perception(msg)
         with self._lock:
             goal = self._goal
-            if goal is None or goal.id != goal_id:
+            if goal is None or goal.id != goal_id or goal.looks != look:
                 return False
             goal.fresh_perception = parsed
         return True
@@ -294,7 +298,10 @@ class Engine:
             try:
                 action = goal.gen.send(state)
                 if action.perceive and self.perceiver is not None:
-                    self.perceiver(goal.id)
+                    with self._lock:
+                        goal.looks += 1
+                        goal.fresh_perception = None  # an earlier look's answer is not this one's
+                    self.perceiver(goal.id, goal.looks, state.seq)
                 return action
             except StopIteration as stop:
                 outcome = stop.value if isinstance(stop.value, Outcome) else Outcome(True, "done")

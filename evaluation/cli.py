@@ -27,8 +27,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--surface-error", type=float, default=0.0,
                    help="support-surface height error magnitude [m] (uniform in [0, this], random sign)")
     p.add_argument("--surface-tilt-error", type=float, default=0.0, metavar="DEG",
-                   help="support-surface tilt error [deg]: the perceived normal tilted further by up to this "
-                        "(uniform in [0, this], about a random horizontal axis; at most 20)")
+                   help="support-surface tilt error [deg]: the perceived normal (already off by the orientation "
+                        "error) turned by up to this more (uniform in [0, this], about a random axis across it; "
+                        "at most 20)")
     p.add_argument("--baseline", action="store_true", help="also run the geometric baseline on the same seeds")
     p.add_argument("--workers", type=int, default=1, help="simulated robots to start (wam0..wamK-1)")
     p.add_argument("--connect", help="use robots already running behind this endpoint instead of starting them")
@@ -60,6 +61,12 @@ def parse_error(args: argparse.Namespace) -> dict[str, Any]:
         err["surface_height_m"] = [0.0, float(args.surface_error)]
     if args.surface_tilt_error:
         err["surface_tilt_deg"] = [0.0, float(args.surface_tilt_error)]
+    from sim_driver.driver import PerceptionError
+
+    try:  # refused here, not at every trial's reset once the robots are up
+        PerceptionError.from_dict(err)
+    except ValueError as exc:
+        raise SystemExit(f"--perception-error/--surface-error/--surface-tilt-error: {exc}") from None
     return err
 
 

@@ -128,7 +128,9 @@ class HandState:
         Before breakaway it is the inner angle. After it the inner link stays where
         it broke away and the motor has turned on by the distal's advance past its
         coupled angle: a goal from the inner angle alone is then behind the motor,
-        and holding or squeezing by it opens the distal link."""
+        and holding or squeezing by it opens the distal link. From the inner angle now
+        (the sim's clutch counts from the angle at breakaway: the same while the inner
+        link stays where it broke away, lower if it is pushed open after)."""
         inner = np.asarray(self.inner, float)
         past = np.maximum(np.asarray(self.outer, float) - ranges.coupling * inner, 0.0) * ranges.motor_per_distal
         out: FloatArray = np.where(np.asarray(self.breakaway, bool), inner + past, inner)

@@ -399,32 +399,38 @@ class ControllerNode:
         self.perception_msg = msg
         log.info("perception: %s at %s", msg.get("object"), msg.get("perceived", {}).get("pos"))
 
-    def _look_again(self, goal_id: str) -> None:
-        """A primitive asks for a fresh look (from the tick, so: not here, in a thread)."""
+    def _look_again(self, goal_id: str, look: int, seq: int) -> None:
+        """A primitive asks for a fresh look at state `seq`. From the tick: the query goes
+        out now, at the command's priority and before it (in lockstep the driver, which
+        waits for that command, then looks at that very state); the answer is awaited in
+        a thread."""
         self.looks += 1
-        t = threading.Thread(target=self._fetch_look, args=(goal_id,), daemon=True, name="look")
-        t.start()
-
-    def _fetch_look(self, goal_id: str) -> None:
         try:
-            replies = list(self.session.get(self.keys.perceive, payload=msgpack.packb({}), timeout=1.0))
+            replies = self.session.get(self.keys.perceive, payload=msgpack.packb({"at_seq": seq}), timeout=1.0,
+                                       priority=zenoh.Priority.REAL_TIME, express=True)
         except Exception as exc:
             log.warning("look again: %s", exc)
             return
+        t = threading.Thread(target=self._take_look, args=(replies, goal_id, look, seq), daemon=True, name="look")
+        t.start()
+
+    def _take_look(self, replies: Any, goal_id: str, look: int, seq: int) -> None:
         for r in replies:
             if r.ok is None:
                 log.warning("look again: %s", r.err.payload.to_bytes()[:200].decode("utf-8", "replace"))
                 continue
             msg = decode_reply(r.ok.payload.to_bytes())
-            for k in ("ok", "seq"):
+            late = msg.get("late_ticks", 0)
+            for k in ("ok", "seq", "late_ticks"):
                 msg.pop(k, None)
             try:
-                used = self.engine.deliver_perception(goal_id, msg)
+                used = self.engine.deliver_perception(goal_id, msg, look)
             except ValueError as exc:
                 log.warning("look again: bad scene ignored: %s", exc)
                 return
-            log.info("look again (goal %s): %s at %s%s", goal_id, msg.get("object"),
-                     msg.get("perceived", {}).get("pos"), "" if used else " (the goal has ended)")
+            log.info("look again (goal %s, look %d): %s at %s%s%s", goal_id, look, msg.get("object"),
+                     msg.get("perceived", {}).get("pos"), f", taken {late} ticks after state {seq}" if late else "",
+                     "" if used else " (not used: the goal has ended or asked again)")
             return
         log.warning("look again: no perception source answers %s", self.keys.perceive)
 

@@ -368,14 +368,18 @@ class DriverNode:
         if kind == "reset":
             return self._reset(req)
         if kind == "perceive":
-            only_keys(req, set(), "perceive")
+            # served between ticks: the look is of the newest state (core.seq). A controller
+            # asks at the state it is answering; in lockstep the driver waits for that
+            # state's command, which comes after the query, so the look is of that state
+            only_keys(req, {"at_seq"}, "perceive")
+            at = get_int(req, "at_seq", "perceive", max(core.seq, 0))
             try:
                 scene = self.driver.perceive()
             except ConfigurationError as exc:
                 raise RequestError("no_perception", str(exc)) from None
             self.perception = scene
             self.perception_pub.put(msgpack.packb(scene, use_bin_type=True))
-            return {**scene, "seq": core.seq}
+            return {**scene, "seq": core.seq, "late_ticks": max(0, core.seq - at)}
         if kind == "fault":
             return self._fault(req)
         if kind == "object_pose":

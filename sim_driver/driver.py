@@ -66,7 +66,8 @@ class PerceptionError:
     position_m: tuple[float, float] = (0.01, 0.02)
     orientation_deg: tuple[float, float] = (5.0, 10.0)
     surface_height_m: tuple[float, float] = (0.0, 0.0)
-    #: the perceived surface normal tilted further, about a random horizontal axis [deg]
+    #: the perceived surface normal (the perceived object's up axis, already off by the
+    #: orientation error) turned by this much more about a random axis across it [deg]
     surface_tilt_deg: tuple[float, float] = (0.0, 0.0)
 
     @classmethod

@@ -18,8 +18,9 @@ class Loopback:
         self.seq = 0
         if driver.lifecycle.value == "unconfigured":
             driver.configure()
-        # a primitive's "look again" (the service's `perceive` key): the driver's fresh draw
-        engine.perceiver = lambda goal_id: engine.deliver_perception(goal_id, driver.perceive())
+        # a primitive's "look again" (the service's `perceive` key): the driver's fresh draw,
+        # at the state the primitive asked at (the one the engine is stepping now)
+        engine.perceiver = lambda goal_id, look, seq: engine.deliver_perception(goal_id, driver.perceive(), look)
 
     def reset(self, **kwargs: Any) -> dict[str, Any]:
         from control.perception import parse_perception

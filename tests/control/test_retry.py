@@ -128,7 +128,7 @@ def test_a_look_replaces_the_perception_only_while_the_primitive_waits(delay_tic
     lb = Loopback(SimDriver(object="pipe"), engine)
     lb.reset(object="pipe", seed=3)
     pending = []
-    engine.perceiver = lambda goal_id: pending.append([delay_ticks, goal_id])
+    engine.perceiver = lambda goal_id, look, seq: pending.append([delay_ticks, goal_id, look])
     tick = lb.tick
 
     def tick_and_deliver():
@@ -136,7 +136,9 @@ def test_a_look_replaces_the_perception_only_while_the_primitive_waits(delay_tic
         for p in list(pending):
             p[0] -= 1
             if p[0] == 0:
-                engine.deliver_perception(p[1], lb.driver.perceive())
+                # an answer naming another look (an earlier one's, late) is refused
+                assert engine.deliver_perception(p[1], lb.driver.perceive(), p[2] + 1) is False
+                engine.deliver_perception(p[1], lb.driver.perceive(), p[2])
                 pending.remove(p)
 
     lb.tick = tick_and_deliver

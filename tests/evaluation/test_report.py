@@ -73,5 +73,5 @@ def test_eval_surface_error_options_reach_the_perception_error():
     assert err["surface_height_m"] == [0.0, 0.004] and err["surface_tilt_deg"] == [0.0, 8.0]
     assert err["position_m"] == [0.01, 0.02]  # the paper's, kept
     assert PerceptionError.from_dict(err).surface_tilt_deg == (0.0, 8.0)  # what sim/reset accepts
-    with pytest.raises(ValueError, match="surface_tilt_deg"):
-        PerceptionError.from_dict({**err, "surface_tilt_deg": [0.0, 25.0]})
+    with pytest.raises(SystemExit, match="surface_tilt_deg"):  # refused before any robot starts
+        parse_error(parser().parse_args(["eval", "--surface-tilt-error", "25"]))

@@ -138,7 +138,7 @@ BAD_REQUESTS = {
     "sim/object_pose": [{"x": 1}],
     "driver/status": [{"reset_stats": "no"}],
     "driver/perception": [{"x": 1}],
-    "perceive": [{"x": 1}],
+    "perceive": [{"x": 1}, {"at_seq": -1}, {"at_seq": "now"}],
     "controller/status": [{"reset_stats": 1}],
     "health": [{"x": 1}],
 }
@@ -265,7 +265,9 @@ def test_perceive_looks_again_with_a_fresh_error_and_never_the_truth(stack):
         assert "true" not in look and look["object"] == "maglite" and look["look"] == n
         err = np.linalg.norm(np.array(look["perceived"]["pos"]) - true_p)
         assert 0.01 - 1e-3 <= err <= 0.02 + 1e-3  # the object has not moved: the paper's error
-    assert looks[0]["perceived"] != trial["perceived"] != looks[1]["perceived"]
+    assert looks[0]["perceived"] != trial["perceived"] and looks[1]["perceived"] != trial["perceived"]
+    assert looks[0]["perceived"] != looks[1]["perceived"]  # each look its own draw
+    assert looks[1]["seq"] >= 0 and looks[1]["late_ticks"] == 0  # no at_seq: of the newest state
     # the latest look is the scene the controller (and a restarted one) holds now
     held = _held(c, looks[1])
     assert "true" not in held
