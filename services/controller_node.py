@@ -145,7 +145,6 @@ class ControllerNode:
         self._ppid = os.getppid()
         self._driver_seen = False
         self._supervisor_seen = False
-        self.looks = 0  # fresh looks asked for by primitives (Action.perceive)
         engine.perceiver = self._look_again
 
     # ------------------------------------------------------------- the tick
@@ -404,7 +403,6 @@ class ControllerNode:
         out now, at the command's priority and before it (in lockstep the driver, which
         waits for that command, then looks at that very state); the answer is awaited in
         a thread."""
-        self.looks += 1
         try:
             replies = self.session.get(self.keys.perceive, payload=msgpack.packb({"at_seq": seq}), timeout=1.0,
                                        priority=zenoh.Priority.REAL_TIME, express=True)

@@ -10,7 +10,7 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.osc import pose_error
-from hal.hand import BH280_RANGES, FingerStatus, HandCommand, HandMode, HandRanges, HandState
+from hal.hand import FingerStatus, HandCommand, HandMode
 from hal.messages import StateMsg
 from hal.strain import RAW_MAX, RAW_MIN
 
@@ -122,17 +122,6 @@ class StrainWatch:
         # latched: a finger that has touched stays down (Algorithm 1 only sets flags)
         self.contact = self.contact | (self._count >= 3)
         return d
-
-
-#: Motor turn per distal-link turn once the TorqueSwitch has broken away (robot-facts.md;
-#: hal.hand.HandRanges.motor_per_distal)
-MOTOR_PER_DISTAL = BH280_RANGES.motor_per_distal
-
-
-def motor_position(hand: HandState, ranges: HandRanges = BH280_RANGES) -> np.ndarray:
-    """Where the finger motors are, in the unit of a POSITION goal [rad]:
-    `HandState.motor_position` (past the inner angle after a breakaway)."""
-    return hand.motor_position(ranges)
 
 
 def halted(state: StateMsg, outcome: Outcome) -> Generator[Action, StateMsg, Outcome]:

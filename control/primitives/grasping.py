@@ -24,7 +24,6 @@ from control.primitives.common import (
     StrainWatch,
     finger_cmd,
     halted,
-    motor_position,
     station_keep,
 )
 from hal.hand import FingerStatus
@@ -186,7 +185,7 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
         return Outcome(False, "grasp", f"fingers closed on nothing: F3 and F{2 - i} closed fully, "
                        f"F{i + 1} stopped at {inner[i]:.2f} rad (jammed?)", _m(sw, max_force, state))
     # the motors' positions, the base of the hold's goals (after a breakaway, past the inner angle)
-    ctx.memory["grasp_motor"] = motor_position(state.robot.hand)
+    ctx.memory["grasp_motor"] = state.robot.hand.motor_position()
     ctx.memory["grasp_palm_pos"] = robot.palm_pose().pos.copy()  # the object still on the surface
     return Outcome(True, "grasp", "", _m(sw, max_force, state))
 

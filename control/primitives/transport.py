@@ -15,7 +15,6 @@ from control.primitives.common import (
     Prim,
     finger_cmd,
     hold_for,
-    motor_position,
     move_to_pose,
 )
 from control.primitives.landing import _surface_normal
@@ -50,10 +49,10 @@ def squeeze(state, torque: float, advance: float = 0.25, grasp_motor: np.ndarray
     the fingers closed on the object (`grasp_motor`, remembered by the grasp; else where
     they are now), at `torque`. From the grasp, not from now: the lift's and the
     transport's squeezes do not add up. In motor units, not inner angles: after a
-    breakaway the motor is past the inner angle (common.motor_position), and a goal
+    breakaway the motor is past the inner angle (HandState.motor_position), and a goal
     from the inner angle would open the distal links (it did, until 2026-12-16)."""
     h = state.robot.hand
-    base = motor_position(h) if grasp_motor is None else np.asarray(grasp_motor, float)
+    base = h.motor_position() if grasp_motor is None else np.asarray(grasp_motor, float)
     return finger_cmd(np.minimum(base + advance, 2.4), h.spread, 0.5, torque)
 
 

@@ -1,4 +1,4 @@
-"""The hold's finger goals are in motor units: after a TorqueSwitch breakaway the
+"""The hold's finger goals are in motor units (HandState.motor_position): after a TorqueSwitch breakaway the
 motor has turned past the inner angle, and a goal computed from the inner angle
 would open the distal links (it did: the phone and the hammer slipped out in the
 carry). Checked against the sim hand's own clutch model."""
@@ -6,7 +6,6 @@ carry). Checked against the sim hand's own clutch model."""
 import numpy as np
 import pytest
 
-from control.primitives.common import motor_position
 from control.primitives.transport import squeeze
 from hal.hand import FingerStatus, HandCommand, HandMode, HandState
 from sim_driver.hand_model import BREAKAWAY_GAIN, HandModel
@@ -19,14 +18,14 @@ def _hand(inner, outer, breakaway):
 
 def test_before_breakaway_the_motor_is_at_the_inner_angle():
     h = _hand([1.2, 1.5, 0.3], [0.4, 0.5, 0.1], [False] * 3)
-    assert motor_position(h) == pytest.approx([1.2, 1.5, 0.3])
+    assert h.motor_position() == pytest.approx([1.2, 1.5, 0.3])
 
 
 def test_after_breakaway_the_motor_is_past_it_by_the_distals_advance():
     # broke away at inner 1.5 (distal 0.5 coupled); the distal went on to 0.8:
     # the motor turned 0.3 / (125 / 93.75) further
     h = _hand([1.5, 1.5, 1.5], [0.8, 0.5, 0.8], [True, False, True])
-    m = motor_position(h)
+    m = h.motor_position()
     assert m[0] == pytest.approx(1.5 + 0.3 / BREAKAWAY_GAIN) and m[1] == pytest.approx(1.5)
 
 
@@ -39,7 +38,7 @@ def test_the_sim_clutch_puts_the_distal_where_the_motor_position_says():
     model.motors[0].setpoint = setpoint
     inner_t, distal_t = model._finger_targets(0, model.motors[0], b, 0.0, 0.0)
     h = _hand([inner_t, 1.0, 1.0], [distal_t, 1.0 / 3, 1.0 / 3], [True, False, False])
-    assert motor_position(h)[0] == pytest.approx(setpoint)
+    assert h.motor_position()[0] == pytest.approx(setpoint)
 
 
 def test_the_hold_never_opens_a_finger_that_broke_away():
@@ -52,7 +51,7 @@ def test_the_hold_never_opens_a_finger_that_broke_away():
     goals = np.asarray(cmd.value[:3])
     assert goals[0] > 1.5 + 0.25 + 0.1 and goals[2] > 1.5 + 0.25 + 0.1  # past the motors, not the inner angles
     assert goals[1] == pytest.approx(1.75)  # a finger that did not break away: inner + advance
-    assert np.all(goals > motor_position(h))  # closing on every finger
+    assert np.all(goals > h.motor_position())  # closing on every finger
 
 
 def test_holding_the_hand_where_it_is_keeps_the_motors_of_broken_away_fingers():
@@ -60,7 +59,7 @@ def test_holding_the_hand_where_it_is_keeps_the_motors_of_broken_away_fingers():
     command a primitive stopped at a limit leaves): at the motors, not the inner angles."""
     h = _hand([1.5, 1.5, 1.5], [0.84, 0.5, 0.84], [True, False, True])
     goals = np.asarray(HandCommand.hold(h).value[:3])
-    np.testing.assert_allclose(goals, motor_position(h))
+    np.testing.assert_allclose(goals, h.motor_position())
     assert goals[0] > 1.5 + 0.1 and goals[1] == pytest.approx(1.5)
 
 
