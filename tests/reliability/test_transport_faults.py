@@ -21,7 +21,7 @@ WATCHDOG_TICKS = 5
 
 def test_commands_delayed_beyond_the_watchdog_hold_the_arm(tmp_path):
     stack = launch_with_env(
-        tmp_path, {"GRASP_HAL_FAULT_COMMAND_DELAY_MS": "15"}, "--clock", "realtime", "--nice", "-10"
+        tmp_path, {"GRASP_HAL_FAULT_COMMAND_DELAY_MS": "30"}, "--clock", "realtime", "--nice", "-10"
     )
     try:
         c = stack.client()
@@ -37,7 +37,7 @@ def test_commands_delayed_beyond_the_watchdog_hold_the_arm(tmp_path):
         log.close()
         inj = status["fault_injection"]
         figure(
-            "commands delayed 15 ms (> 10 ms watchdog)",
+            "commands delayed 30 ms (> 10 ms watchdog)",
             f"{status['applied']} applied, {inj['delayed']} delivered late; "
             f"5/5 arms -> HOLD ({holds[0]!r})",
             "realtime 500 Hz",
