@@ -3,6 +3,7 @@ contacts), finger commands, and small motion generators."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Generator
 from typing import Any
 
@@ -130,6 +131,102 @@ def halted(state: StateMsg, outcome: Outcome) -> Generator[Action, StateMsg, Out
     goal leaves is the one the hand keeps). Returns `outcome`."""
     yield Action(xdot=np.zeros(6), hand=HandCommand.hold(state.robot.hand))
     return outcome
+
+
+class StrainGovernor:
+    """Keeps a held grasp's strain under its limit by lowering the finger torque limits.
+
+    The strain change of each finger is taken from a reference recorded over the
+    first `n_ref` ticks (the grasp's start: the fingertips landed on the surface,
+    the hand still). Above `soft` on any finger the scale of every finger's torque
+    limit falls by `rate` per tick, down to `floor`; below `soft - hysteresis` it
+    comes back by `rate / 4` per tick, up to 1. All three together: a squeeze is an
+    internal force, and one finger's strain climbs when the others push the object
+    into it (a cellphone's edge driven into F3 by F1 and F2, 380 to 1500 counts in
+    0.8 s, through the service). `max_delta` is the largest change seen."""
+
+    def __init__(self, soft: float, limit: float, rate: float = 0.03, floor: float = 0.3,
+                 hysteresis: float = 100.0, n_ref: int = 10) -> None:
+        self.soft, self.limit = soft, limit
+        self.rate, self.floor, self.hysteresis = rate, floor, hysteresis
+        self.n_ref = n_ref
+        self._acc: list[np.ndarray] = []
+        self.ref: np.ndarray | None = None
+        self.scale = 1.0
+        self.min_scale = 1.0
+        self.max_delta = np.zeros(3)
+
+    def update(self, state: StateMsg) -> float:
+        """Take one state; returns the torque scale for the next command."""
+        s = np.asarray(state.robot.strain.raw, dtype=float)
+        if self.ref is None:
+            self._acc.append(s)
+            if len(self._acc) >= self.n_ref:
+                self.ref = np.mean(self._acc, axis=0)
+            return self.scale
+        d = float(np.max(np.abs(s - self.ref)))
+        self.max_delta = np.maximum(self.max_delta, np.abs(s - self.ref))
+        if self.soft > 0 and d > self.soft:
+            self.scale = max(self.floor, self.scale * (1.0 - self.rate))
+        elif d < self.soft - self.hysteresis:
+            self.scale = min(1.0, self.scale + self.rate / 4)
+        self.min_scale = min(self.min_scale, self.scale)
+        return self.scale
+
+    @property
+    def over_limit(self) -> bool:
+        return bool(np.max(self.max_delta) > self.limit)
+
+
+def _scaled(cmd: HandCommand, scale: float, state: StateMsg | None) -> HandCommand:
+    """`cmd` with the fingers' torque limits times `scale`. A finger the hand reports
+    STALLED keeps its place (a stalled puck has stopped its move and holds; sending
+    its old goal again would start the move again)."""
+    value = cmd.value.copy()
+    if state is not None:
+        held = state.robot.hand.motor_position()
+        for i in range(3):
+            if state.robot.hand.status[i] == FingerStatus.STALLED and cmd.mode[i] == HandMode.POSITION:
+                value[i] = held[i]
+    tq = cmd.max_torque.copy()
+    tq[:3] *= scale
+    return HandCommand(mode=cmd.mode, value=value, max_velocity=cmd.max_velocity, max_torque=tq)
+
+
+def governed(gen: Prim, gov: StrainGovernor, stage: str) -> Prim:
+    """Run the primitive `gen` under the strain governor `gov`: every hand command it
+    sends goes out with the governor's torque scale, the last one is sent again
+    (scaled anew) when the scale moves by 2 %, a strain change above the governor's
+    limit stops it (arm still, finger motors held: `halted`) with `success: false`,
+    and the outcome's `max_strain_delta` includes what the governor saw."""
+    action = next(gen)
+    last: HandCommand | None = None
+    sent = 1.0
+    state: StateMsg | None = None
+    while True:
+        hand = action.hand
+        if hand is not None:  # the primitive's own command
+            last, sent = hand, gov.scale
+            if sent < 1.0:
+                hand = _scaled(hand, sent, None)
+        elif last is not None and abs(gov.scale - sent) > 0.02:
+            sent = gov.scale
+            hand = _scaled(last, sent, state)
+        state = yield action if hand is action.hand else dataclasses.replace(action, hand=hand)
+        gov.update(state)
+        if gov.over_limit:
+            gen.close()
+            return (yield from halted(state, Outcome(
+                False, stage, f"strain above limit ({gov.limit:g} counts)",
+                {"max_strain_delta": gov.max_delta.tolist(), "torque_scale_min": gov.min_scale})))
+        try:
+            action = gen.send(state)
+        except StopIteration as stop:
+            out: Outcome = stop.value
+            m = dict(out.metrics)
+            m["max_strain_delta"] = np.maximum(m.get("max_strain_delta", [0.0] * 3), gov.max_delta).tolist()
+            m["torque_scale_min"] = gov.min_scale
+            return Outcome(out.success, out.stage, out.reason, m)
 
 
 def finger_cmd(inner: tuple[float, float, float] | np.ndarray, spread: float,

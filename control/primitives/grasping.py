@@ -21,8 +21,10 @@ from control.primitives.common import (
     ForceFilter,
     Prim,
     SensorFault,
+    StrainGovernor,
     StrainWatch,
     finger_cmd,
+    governed,
     halted,
     station_keep,
 )
@@ -48,6 +50,9 @@ class GraspParams:
     envelop_push: float = param(5.0, 0.0, 20.0, "F_t while enveloping [N]")
     envelop_torque: float = param(1.8, 0.1, 1.8, "finger torque while enveloping [N m]")
     strain_limit: float = param(1500.0, 50.0, 2000.0, "abort above this strain change [counts]")
+    strain_soft: float = param(1200.0, 0.0, 2000.0, "strain governor (common.StrainGovernor): above this strain change on any finger every finger's torque limit is lowered, from the grasp through the transport, so a squeeze ends under strain_limit instead of at it [counts]; 0 = off")
+    governor_rate: float = param(0.03, 0.001, 0.5, "fraction of the torque limits taken off per tick above strain_soft (back by a quarter of it per tick below strain_soft - 100)")
+    governor_floor: float = param(0.3, 0.05, 1.0, "the governor lowers the torque limits to no less than this fraction")
     force_limit: float = param(40.0, 1.0, 80.0, "abort above this tared wrist force [N]")
     timeout_s: float = param(25.0, 0.5, 120.0, "give up after this long [s]")
     closed_tol: float = param(0.03, 0.0, 0.5, "fail when F3 and F1 or F2 end within this of final_inner [rad] (they closed all the way, holding nothing) while the third is jam_gap short (a jammed finger); 0 = no check")
@@ -60,7 +65,12 @@ class GraspParams:
 def grasp(ctx: Context, raw: dict) -> Prim:
     p = parse(GraspParams, raw)
     state = yield Action()
-    return (yield from grasping(ctx, p, state))
+    return (yield from governed(grasping(ctx, p, state), governor(p), "grasp"))
+
+
+def governor(p: GraspParams) -> StrainGovernor:
+    """The strain governor of a grasp and of the lift and transport that hold it."""
+    return StrainGovernor(p.strain_soft, p.strain_limit, p.governor_rate, p.governor_floor)
 
 
 def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001

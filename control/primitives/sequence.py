@@ -17,11 +17,12 @@ from control.primitives.common import (
     Prim,
     StrainWatch,
     finger_cmd,
+    governed,
     look_again,
     measure_free_force,
     move_to_pose,
 )
-from control.primitives.grasping import GraspParams, grasping
+from control.primitives.grasping import GraspParams, governor, grasping
 from control.primitives.landing import LandParams, landing
 from control.primitives.preshape import auto_grasp_mode, choose_preshape, fingertip_offset, launch_pose, thin_object
 from control.primitives.release import ReleaseParams, releasing
@@ -222,9 +223,10 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
     stages = [
         ("launch", lambda s: launching(ctx, per["launch"], s)),
         ("land", lambda s: landing(ctx, per["land"], s)),
-        ("grasp", lambda s: grasping(ctx, grasp_p, s)),
-        ("lift", lambda s: lifting(ctx, per["lift"], s)),
-        ("transport", lambda s: transporting(ctx, per["transport"], s)),
+        ("grasp", lambda s: governed(grasping(ctx, grasp_p, s), _new_governor(ctx, grasp_p), "grasp")),
+        ("lift", lambda s: governed(lifting(ctx, per["lift"], s), ctx.memory["strain_governor"], "lift")),
+        ("transport", lambda s: governed(transporting(ctx, per["transport"], s), ctx.memory["strain_governor"],
+                                         "transport")),
         ("release", lambda s: releasing(ctx, per["release"], s)),
     ]
     metrics["attempts"] = []
@@ -257,6 +259,12 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
             lp = dataclasses.replace(lp, station=not lp.station)
         per = dict(per, launch=lp)
         stages[0] = ("launch", lambda s, lp=per["launch"]: launching(ctx, lp, s))
+
+
+def _new_governor(ctx: Context, g: GraspParams):  # noqa: ANN202
+    """One strain governor per attempt, from its grasp's start to its transport's end."""
+    gov = ctx.memory["strain_governor"] = governor(g)
+    return gov
 
 
 _KEEP = ("attempts", "grasp_mode", "max_strain_delta", "max_wrist_force_n")
@@ -358,6 +366,6 @@ def _back_off(ctx: Context, p: PickPlaceParams, state, metrics: dict):  # noqa: 
     ok = yield from move_to_pose(ctx, robot.palm_pose().pos + n * p.backoff_rise, rot, speed=0.08,
                                  tol=0.01, timeout_s=4.0)
     state = yield Action(xdot=np.zeros(6))
-    for k in ("grasp_palm_pos", "grasp_motor", "support", "f_free"):
+    for k in ("grasp_palm_pos", "grasp_motor", "support", "f_free", "strain_governor"):
         ctx.memory.pop(k, None)  # the next attempt's own
     return report("" if ok else "could not rise clear of the object"), state
