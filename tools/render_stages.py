@@ -1,3 +1,9 @@
+"""Render the scene after each named primitive, in-process, side by side, to /tmp/r.png.
+
+    python tools/render_stages.py OBJ SEED GRASP_MODE launch,land,grasp,lift [AZIMUTH]   (env ELEV, default -20)
+
+For looking at a trial; the camera looks at the object's true position (the
+truth read only here, never by the controller). Needs MUJOCO_GL=egl (set here)."""
 import os, sys; os.environ["MUJOCO_GL"]="egl"
 import numpy as np, mujoco, imageio
 from sim_driver.driver import SimDriver

@@ -199,7 +199,10 @@ def governed(gen: Prim, gov: StrainGovernor, stage: str) -> Prim:
     (scaled anew) when the scale moves by 2 %, a strain change above the governor's
     limit stops it (arm still, finger motors held: `halted`) with `success: false`,
     and the outcome's `max_strain_delta` includes what the governor saw."""
-    action = next(gen)
+    try:
+        action = next(gen)
+    except StopIteration as stop:  # ended before its first tick
+        return stop.value
     last: HandCommand | None = None
     sent = 1.0
     state: StateMsg | None = None

@@ -131,8 +131,9 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
             for i in range(3):
                 if not stopped[i] and (sw.contact[i] or stuck[i] or h.breakaway[i]):
                     stopped[i] = True  # this finger is on the object
-                    if not p.push_on_contact:
-                        goal[i] = h.inner[i] + (0.15 if p.mode == "pinch" else 0.0)
+                    if not p.push_on_contact:  # from the motor: after a breakaway it is past
+                        # the inner angle, and a goal from the inner angle would open the distal link
+                        goal[i] = h.motor_position()[i] + (0.15 if p.mode == "pinch" else 0.0)
                     cmd = finger_cmd(goal, spread, p.finger_speed, pair * _torques(p, stopped))
             blocked = all(stuck)
             if stopped.all() and (not p.push_on_contact or blocked):

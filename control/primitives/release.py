@@ -173,7 +173,9 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
     f_r = fw.copy() if p.ref_after_placing else f_r
     hand = state.robot.hand
     spread = hand.spread
-    start_inner = hand.inner.copy()
+    # from the motors (past the inner angle of a finger that broke away): the first
+    # waypoints then open such a finger's distal link gradually, like the others
+    start_inner = hand.motor_position()
     n_wp = int(p.waypoints)
     wps = [start_inner + (p.open_inner - start_inner) * (k + 1) / n_wp for k in range(n_wp)]
     wp = 0

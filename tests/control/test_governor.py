@@ -95,3 +95,14 @@ def test_the_limit_stops_the_primitive_and_holds_the_fingers():
     hold = sent[-1]
     want = HandCommand.hold(_state([REF] * 3).robot.hand)
     assert hold.mode == want.mode and np.asarray(hold.value) == pytest.approx(np.asarray(want.value))
+
+
+def test_a_primitive_that_ends_at_once_passes_its_outcome_through():
+    def at_once():
+        return Outcome(False, "lift", "nothing to lift", {})
+        yield  # a generator
+
+    gen = governed(at_once(), StrainGovernor(soft=1200, limit=1500), "lift")
+    with pytest.raises(StopIteration) as stop:
+        next(gen)
+    assert stop.value.value.reason == "nothing to lift"
