@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from hal.hand import HandCommand
 from hal.messages import Mode, StateMsg, decode_command, decode_state, encode_command, encode_state
 from sim_driver.driver import SimDriver
 
@@ -16,6 +17,7 @@ class Loopback:
         self.driver = driver
         self.engine = engine
         self.seq = 0
+        self._sent_hand: HandCommand | None = None
         if driver.lifecycle.value == "unconfigured":
             driver.configure()
         # a primitive's "look again" (the service's `perceive` key): the driver's fresh draw,
@@ -26,6 +28,7 @@ class Loopback:
         from control.perception import parse_perception
 
         trial = self.driver.reset_trial(**kwargs)  # it deactivates the driver first
+        self._sent_hand = None
         self.engine.perception = parse_perception(
             {k: trial[k] for k in ("perceived", "surface", "spec", "object")})
         return trial
@@ -38,13 +41,22 @@ class Loopback:
         cmd = decode_command(encode_command(self.engine.step(self.state())))
         if self.driver.lifecycle.value == "active":
             self.driver.arm.command_torque(cmd.arm)
-            self.driver.hand.command(cmd.hand)
+            if not _same_hand(cmd.hand, self._sent_hand):
+                # as the service's driver (DriverCore._send_hand): a hand command the hand
+                # already has is not sent again. Sending it again restarts a stalled
+                # finger's move (a new move command to a puck), which the service never
+                # does: in-process trials then differed from the service's
+                self.driver.hand.command(cmd.hand)
+                self._sent_hand = cmd.hand
+        else:
+            self._sent_hand = None  # activation restarts the hand from the measured state
         self.driver.cycle()
         self.seq += 1
 
     def run(self, name: str, request: dict[str, Any] | None = None, max_s: float = 120.0) -> dict[str, Any]:
         if self.driver.lifecycle.value != "active":
             self.driver.activate()
+            self._sent_hand = None
         self.tick()
         goal = self.engine.start(name, request or {})
         t_end = self.driver.time() + max_s
@@ -57,3 +69,10 @@ class Loopback:
         for _ in range(3):
             self.tick()
         return self.engine.result(goal) or {"success": False, "reason": "timeout"}
+
+
+def _same_hand(a: HandCommand, b: HandCommand | None) -> bool:
+    return b is not None and (a is b or (
+        a.mode == b.mode and a.value.tolist() == b.value.tolist()
+        and a.max_velocity.tolist() == b.max_velocity.tolist()
+        and a.max_torque.tolist() == b.max_torque.tolist()))

@@ -49,16 +49,17 @@ class GraspParams:
     contact_strain: float = param(180.0, 20.0, 1500.0, "object contact: strain change from the landed reference [counts]")
     envelop_push: float = param(5.0, 0.0, 20.0, "F_t while enveloping [N]")
     envelop_torque: float = param(1.8, 0.1, 1.8, "finger torque while enveloping [N m]")
+    envelop_pair_scale: float = param(1.0, 0.2, 1.0, "F1's and F2's envelop torque relative to F3's (with pair_torque_scale on top where it applies); 1/(2 cos spread) balances the pair's push along F3's axis against F3's")
     strain_limit: float = param(1500.0, 50.0, 2000.0, "abort above this strain change [counts]")
     strain_soft: float = param(1200.0, 0.0, 2000.0, "strain governor (common.StrainGovernor): above this strain change on any finger every finger's torque limit is lowered, from the grasp through the transport, so a squeeze ends under strain_limit instead of at it [counts]; 0 = off")
-    governor_rate: float = param(0.03, 0.001, 0.5, "fraction of the torque limits taken off per tick above strain_soft (back by a quarter of it per tick below strain_soft - 100)")
+    governor_rate: float = param(15.0, 0.5, 250.0, "above strain_soft the torque limits fall as exp(-governor_rate t) (3 % per 2 ms tick); below strain_soft - 100 they come back by governor_rate / 4 per second [1/s]")
     governor_floor: float = param(0.3, 0.05, 1.0, "the governor lowers the torque limits to no less than this fraction")
     force_limit: float = param(40.0, 1.0, 80.0, "abort above this tared wrist force [N]")
     timeout_s: float = param(25.0, 0.5, 120.0, "give up after this long [s]")
     closed_tol: float = param(0.03, 0.0, 0.5, "fail when F3 and F1 or F2 end within this of final_inner [rad] (they closed all the way, holding nothing) while the third is jam_gap short (a jammed finger); 0 = no check")
     jam_gap: float = param(0.5, 0.05, 2.0, "see closed_tol [rad]")
     k_hold: float = param(2.0, 0.0, 20.0, "hold the palm's position across its normal and its orientation at this gain [1/s] (0 = pure velocity: the arm may creep)")
-    pair_torque_scale: float = param(0.6, 0.2, 1.0, "F1's and F2's torque limits relative to F3's when the launch closed the cup's spread (LaunchParams.avoid_protrusions: F1 and F2 side by side against F3 alone), so the pair does not drive F3's fingertip past its strain range (hammer in-process, 16 seeds: max strain 625-1330 counts, median 665, against 544-1419, median 958 at 1.0, and 16/16 against 15/16: tools/batch_trials.py hammer --indices 0,5,23,44,1,51,39,8,2,3,4,6,13,25,29,35); 1 = the same limits")
+    pair_torque_scale: float = param(0.6, 0.2, 1.0, "F1's and F2's torque limits relative to F3's when the launch closed the cup's spread (LaunchParams.avoid_protrusions: F1 and F2 side by side against F3 alone), so the pair does not drive F3's fingertip past its strain range (hammer in-process, 16 seeds: max strain 625-1330 counts, median 665, against 544-1419, median 958 at 1.0, and 16/16 against 15/16: tools/batch_trials.py hammer --indices 0,5,23,44,1,51,39,8,2,3,4,6,13,25,29,35; measured when the in-process loopback sent every hand command again each tick, which the service does not: seed 0 now reads 1146 at 0.6 and 905 at 1.0, so the default rests on the service runs of record, not on that comparison); 1 = the same limits")
     feedforward: bool = param(True, doc="add the fingertips' own approach rate to the hand velocity, so the tips stay on the surface as the fingers curl (an addition to the paper)")
 
 
@@ -143,7 +144,7 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
                     phase = "envelop"
                     f_t = p.envelop_push
                     goal = np.full(3, p.final_inner + 0.3)
-                    cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, pair * p.envelop_torque)
+                    cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, _envelop_torques(p, pair))
                 t_phase = state.robot.t
             else:
                 moving = [i for i in range(3) if p.push_on_contact or not stopped[i]]
@@ -159,7 +160,7 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
                                 phase = "envelop"
                                 f_t = p.envelop_push
                                 goal = np.full(3, p.final_inner + 0.3)
-                                cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, pair * p.envelop_torque)
+                                cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, _envelop_torques(p, pair))
                             t_phase = state.robot.t
                         else:
                             return Outcome(False, "grasp", "fingers closed without touching the object (missed it)",
@@ -200,6 +201,11 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
     ctx.memory["grasp_palm_pos"] = robot.palm_pose().pos.copy()  # the object still on the surface
     return Outcome(True, "grasp", "", _m(sw, max_force, state))
 
+
+
+def _envelop_torques(p: GraspParams, pair: np.ndarray) -> np.ndarray:
+    """The envelop's torque limits: F1's and F2's also times envelop_pair_scale."""
+    return pair * p.envelop_torque * np.array([p.envelop_pair_scale, p.envelop_pair_scale, 1.0])
 
 
 def _torques(p: GraspParams, stopped: np.ndarray) -> np.ndarray:

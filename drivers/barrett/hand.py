@@ -97,6 +97,7 @@ class BarrettHand(Hand):
         self._nodes = tuple(nodes)
         self._motors = [_Motor() for _ in range(N_MOTORS)]
         self._pending: list[list[tuple[int, int]]] = [[] for _ in range(N_MOTORS)]
+        self._limit_only = [False] * N_MOTORS  # the queue holds a new MT of a running move only
         self._hi_stage = 0  # 0: none, 1: fingers initializing, 2: spread initializing
         self._hi_polls = 0
         self._state = HandState(inner=np.zeros(N_FINGERS), outer=np.zeros(N_FINGERS), spread=0.0)
@@ -183,7 +184,9 @@ class BarrettHand(Hand):
             while queue and (limit is None or len(out) < limit):
                 prop, value = queue.pop(0)
                 out.append((self._nodes[i], prop, value))
-                if not queue:
+                if not queue and self._limit_only[i]:
+                    self._limit_only[i] = False  # a new torque limit of a running move
+                elif not queue:
                     # The command is on the bus only now: start judging its motion.
                     m = self._motors[i]
                     m.polls_since_command, m.seen_moving, m.unchanged_polls = 0, False, 0
@@ -240,6 +243,19 @@ class BarrettHand(Hand):
             busy = m.status in (FingerStatus.MOVING, FingerStatus.REACHED)
             if not force and key == m.sent and busy:
                 continue  # the pucks already run this; resending would restart a move
+            if not force and busy and m.sent is not None and key[:3] == m.sent[:3]:
+                # the same move with a new torque limit (the strain governor): MT alone;
+                # E and MODE again would restart the move and its stall judgement
+                mt = self._mt(i, key[3])
+                queue = self._pending[i]
+                if any(prop == pr.MotorProp.MT for prop, _ in queue):
+                    self._pending[i] = [(prop, mt if prop == pr.MotorProp.MT else v) for prop, v in queue]
+                else:
+                    queue.append((pr.MotorProp.MT, mt))
+                    self._limit_only[i] = len(queue) == 1
+                m.sent = key
+                continue
+            self._limit_only[i] = False
             self._pending[i] = self._writes(i, *key)
             m.mode, m.value, m.sent = mode, key[1], key
             m.polls_since_command, m.seen_moving, m.unchanged_polls = 0, False, 0
@@ -251,7 +267,7 @@ class BarrettHand(Hand):
         self, i: int, mode: HandMode, value: float, speed: float, torque: float
     ) -> list[tuple[int, int]]:
         cts, ipnm = self._cts[i], self._ipnm[i]
-        mt = int(min(pr.MAX_PUCK_TORQUE, math.floor(cv.hand_torque_to_puck(torque, i, ipnm))))
+        mt = self._mt(i, torque)
         P = pr.MotorProp
         if mode is HandMode.POSITION:
             # MV of 0 would leave the move hanging; 1 count/ms is the slowest there is.
@@ -265,6 +281,10 @@ class BarrettHand(Hand):
             t = round(cv.hand_torque_to_puck(value, i, ipnm))
             return [(P.MT, mt), (P.T, t), (P.MODE, pr.MotorMode.TORQUE)]
         return [(P.MODE, pr.MotorMode.IDLE)]
+
+    def _mt(self, i: int, torque: float) -> int:
+        """The MT (torque limit) property of motor i for `torque` [N m]."""
+        return int(min(pr.MAX_PUCK_TORQUE, math.floor(cv.hand_torque_to_puck(torque, i, self._ipnm[i]))))
 
     def _status(self, i: int, m: _Motor, angle: float) -> FingerStatus:
         if self._initializing(i):

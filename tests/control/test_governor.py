@@ -13,10 +13,10 @@ from hal.hand import FingerStatus, HandCommand
 REF = 2048
 
 
-def _state(strain, status=(FingerStatus.MOVING,) * 4, inner=(1.2, 1.2, 1.2)):
+def _state(strain, status=(FingerStatus.MOVING,) * 4, inner=(1.2, 1.2, 1.2), t=0.0):
     hand = type("H", (), {"status": status, "spread": 0.3, "inner": np.array(inner),
                           "motor_position": lambda self: np.array(inner)})()
-    robot = type("R", (), {"strain": type("S", (), {"raw": tuple(strain)})(), "hand": hand, "t": 0.0})()
+    robot = type("R", (), {"strain": type("S", (), {"raw": tuple(strain)})(), "hand": hand, "t": t})()
     return type("St", (), {"robot": robot})()
 
 
@@ -28,15 +28,19 @@ def _squeeze(n: int):
     return Outcome(True, "grasp", "", {"max_strain_delta": [1.0, 2.0, 3.0]})
 
 
-def _run(gen, strains, status=(FingerStatus.MOVING,) * 4):
-    """Drive `gen` with the strain sequence; (hand commands sent, outcome)."""
+def _run(gen, strains, status=(FingerStatus.MOVING,) * 4, dt=0.002, jitter=True):
+    """Drive `gen` with the strain sequence, one state per `dt`, each a new reading
+    (a count of noise, as the gauges have); `status` one tuple for all states or a
+    function of the state's index. (hand commands sent, outcome)."""
     sent = []
     action = next(gen)
     try:
-        for s in strains:
+        for k, s in enumerate(strains):
             if action.hand is not None:
                 sent.append(action.hand)
-            action = gen.send(_state(s, status))
+            st = status(k) if callable(status) else status
+            noisy = [v + (k % 2 if jitter else 0) for v in s]
+            action = gen.send(_state(noisy, st, t=k * dt))
     except StopIteration as stop:
         return sent, stop.value
     raise AssertionError("the primitive did not end")
@@ -58,7 +62,7 @@ def test_below_the_soft_level_nothing_changes():
 
 
 def test_above_the_soft_level_every_finger_torque_comes_down_and_the_spread_does_not():
-    gov = StrainGovernor(soft=1200, limit=1500, rate=0.03, floor=0.3)
+    gov = StrainGovernor(soft=1200, limit=1500, rate=15.0, floor=0.3)
     sent, out = _run(governed(_squeeze(80), gov, "grasp"), _ramp(1350, 20, 60) + [[REF] * 3] * 5)
     assert out.success, out.reason
     assert len(sent) > 3  # sent again as the scale moved
@@ -72,19 +76,44 @@ def test_above_the_soft_level_every_finger_torque_comes_down_and_the_spread_does
 
 
 def test_it_comes_back_when_the_strain_falls():
-    gov = StrainGovernor(soft=1200, limit=1500, rate=0.05)
+    gov = StrainGovernor(soft=1200, limit=1500, rate=25.0)
     strains = _ramp(1300, 5, 20) + [[REF, REF, REF - 900]] * 200
     _run(governed(_squeeze(len(strains) - 2), gov, "grasp"), strains)
     assert gov.min_scale < 0.5 and gov.scale == pytest.approx(1.0)
 
 
-def test_a_stalled_finger_resent_keeps_its_place():
+def test_a_stalled_finger_resent_keeps_its_place_from_then_on():
+    """The hand reports F1 STALLED when the first re-send goes out; the hold it gets
+    makes it REACHED; later re-sends must keep that hold, not its old goal 2.0 (which
+    would start the stalled finger's move again)."""
     gov = StrainGovernor(soft=1200, limit=1500)
-    status = (FingerStatus.STALLED, FingerStatus.MOVING, FingerStatus.MOVING, FingerStatus.REACHED)
-    sent, _ = _run(governed(_squeeze(80), gov, "grasp"), _ramp(1350, 10, 60) + [[REF] * 3] * 5, status)
-    again = sent[-1]
-    assert again.value[0] == pytest.approx(1.2)  # where the stalled motor is, not its old goal 2.0
-    assert again.value[1] == pytest.approx(2.0)
+    stalled = (FingerStatus.STALLED, FingerStatus.MOVING, FingerStatus.MOVING, FingerStatus.REACHED)
+    reached = (FingerStatus.REACHED, FingerStatus.MOVING, FingerStatus.MOVING, FingerStatus.REACHED)
+    sent, _ = _run(governed(_squeeze(80), gov, "grasp"), _ramp(1350, 10, 60) + [[REF] * 3] * 5,
+                   lambda k: stalled if k < 25 else reached)
+    resent = sent[1:]
+    assert len(resent) >= 3
+    for again in resent:
+        assert again.value[0] == pytest.approx(1.2)  # where the stalled motor was
+        assert again.value[1] == pytest.approx(2.0)  # a moving finger keeps its goal
+
+
+def test_the_rate_is_per_second_and_counts_new_readings_only():
+    """The real hand's gauges are read every 12th cycle: the same reading repeated
+    is not a new one, and the fall over a time is the same however often it comes."""
+    ref = [[REF + k % 2] * 3 for k in range(10)]
+    fast = StrainGovernor(soft=1200, limit=1500, rate=5.0)
+    _run(governed(_squeeze(104), fast, "grasp"), ref + [[REF, REF, REF - 1300 - k % 2] for k in range(96)],
+         jitter=False)
+    slow = StrainGovernor(soft=1200, limit=1500, rate=5.0)
+    _run(governed(_squeeze(104), slow, "grasp"), ref + [[REF, REF, REF - 1300 - (k // 12) % 2] for k in range(96)],
+         jitter=False)
+    # 96 ticks above soft, 0.19 s: exp(-5 * 0.19) = 0.39 either way (read every tick or every 12th)
+    assert fast.scale == pytest.approx(np.exp(-5 * 0.19), abs=0.02)
+    assert slow.scale == pytest.approx(np.exp(-5 * 0.168), abs=0.02)  # the last reading at tick 84
+    once = StrainGovernor(soft=1200, limit=1500, rate=15.0)
+    _run(governed(_squeeze(68), once, "grasp"), ref + [[REF, REF, REF - 1300]] * 60, jitter=False)
+    assert once.scale == pytest.approx(np.exp(-15 * 0.002))  # one new reading above soft, not 60
 
 
 def test_the_limit_stops_the_primitive_and_holds_the_fingers():
@@ -95,6 +124,14 @@ def test_the_limit_stops_the_primitive_and_holds_the_fingers():
     hold = sent[-1]
     want = HandCommand.hold(_state([REF] * 3).robot.hand)
     assert hold.mode == want.mode and np.asarray(hold.value) == pytest.approx(np.asarray(want.value))
+
+
+def test_a_saturated_gauge_is_a_sensor_fault_not_a_strain():
+    gov = StrainGovernor(soft=1200, limit=1500)
+    strains = [[REF] * 3] * 20 + [[REF, 4095, REF]] * 5
+    _, out = _run(governed(_squeeze(100), gov, "transport"), strains)
+    assert not out.success and out.stage == "transport" and "saturated" in out.reason
+    assert max(out.metrics["max_strain_delta"]) < 50  # the saturated reading is not counted
 
 
 def test_a_primitive_that_ends_at_once_passes_its_outcome_through():

@@ -442,3 +442,31 @@ def test_shutdown_releases_the_bus(active: BarrettDriver, fake_bus) -> None:
     assert fake_bus.closed and active.lifecycle is Lifecycle.FINALIZED
     with pytest.raises(NotActiveError):
         active.read()
+
+
+def test_a_new_torque_limit_alone_does_not_restart_the_move(active: BarrettDriver, fake_bus, clock) -> None:
+    """The strain governor sends the same goals with lower torque limits: only MT goes
+    out (E and MODE again would restart the move), and a blocked finger is still
+    judged STALLED across the new limit."""
+    poll = active.config.hand_every
+    cmd = hand_cmd(HandMode.POSITION, 1.0, 1.0, 1.0, 0.0)
+    active.hand.command(cmd)
+    for _ in range(10 * poll):
+        for n in (11, 12, 13):
+            fake_bus.props[n][M.P] += 50
+        run(active, clock, 1)
+    assert active.hand.read_state().status[1] is FingerStatus.MOVING
+    n_e, n_mode = len(fake_bus.sets_to(12, M.E)), len(fake_bus.sets_to(12, M.MODE))
+    fake_bus.props[12][M.P] = round(cv.hand_angle_to_counts(0.5, 1))  # F2 blocked halfway
+    lower = HandCommand(mode=cmd.mode, value=cmd.value, max_torque=np.array([0.9, 0.9, 0.9, 1.0]))
+    active.hand.command(lower)
+    flush_hand(active, clock)
+    ipnm = fake_bus.props[12][M.IPNM]
+    assert fake_bus.sets_to(12, M.MT)[-1] == int(math.floor(cv.hand_torque_to_puck(0.9, 1, ipnm)))
+    assert len(fake_bus.sets_to(12, M.E)) == n_e and len(fake_bus.sets_to(12, M.MODE)) == n_mode
+    run(active, clock, 8 * poll)
+    assert active.hand.read_state().status[1] is FingerStatus.STALLED
+    # a new goal is a new move: E and MODE again
+    active.hand.command(hand_cmd(HandMode.POSITION, 1.2, 1.2, 1.2, 0.0))
+    flush_hand(active, clock)
+    assert len(fake_bus.sets_to(12, M.E)) == n_e + 1
