@@ -60,6 +60,8 @@ def summarize(results: list[TrialResult]) -> dict[str, Any]:
         "mean_sim_s": _mean([r.sim_s for r in results]),
         "mean_wall_s": _mean([r.wall_s for r in results]),
         "strain_limit_breaches": int(sum(1 for r in results if max(r.max_strain, default=0.0) >= STRAIN_LIMIT)),
+        # trials where the strain governor lowered the finger torques (StrainGovernor)
+        "governed_trials": int(sum(1 for r in results if r.torque_scale_min < 1.0)),
     }
 
 

@@ -51,6 +51,7 @@ class TrialResult:
     wall_s: float = 0.0
     goal_id: str = ""
     attempts: int = 1  # grasp attempts the pick and place made (PickPlaceParams.retries)
+    torque_scale_min: float = 1.0  # the lowest finger-torque scale of the strain governor (1: it never acted)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -111,4 +112,5 @@ def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0) 
         sim_s=float(reply.get("duration_s", 0.0)), wall_s=time.monotonic() - t0,
         goal_id=str(reply.get("goal_id", "")),
         attempts=max(1, len(m.get("attempts", []) or [None])),
+        torque_scale_min=float(m.get("torque_scale_min", 1.0)),
     )

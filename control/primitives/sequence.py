@@ -267,7 +267,7 @@ def _new_governor(ctx: Context, g: GraspParams):  # noqa: ANN202
     return gov
 
 
-_KEEP = ("attempts", "grasp_mode", "max_strain_delta", "max_wrist_force_n")
+_KEEP = ("attempts", "grasp_mode", "max_strain_delta", "max_wrist_force_n", "torque_scale_min")
 
 
 def _new_attempt(metrics: dict) -> None:
@@ -292,6 +292,8 @@ def _attempt(ctx: Context, stages: list, metrics: dict, state):  # noqa: ANN001,
                 metrics[k] = list(np.maximum(metrics.get(k, [0, 0, 0]), v))
             elif k == "max_wrist_force_n":
                 metrics[k] = max(metrics.get(k, 0.0), v)
+            elif k == "torque_scale_min":  # over every attempt, like the maxima
+                metrics[k] = min(metrics.get(k, 1.0), v)
             else:
                 metrics[k] = v
         if not out.success:

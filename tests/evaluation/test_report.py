@@ -50,6 +50,10 @@ def test_report_has_every_field_and_counts_failures_by_stage():
     assert o["strain_limit_breaches"] == 0
     over = build_report([_r("pen", 0, False, "grasp", strain=(5, 1500, 1))], {})["objects"][0]
     assert over["strain_limit_breaches"] == 1  # at the grasp's limit counts as a breach
+    assert o["governed_trials"] == 0
+    gov = _r("pen", 3, True)
+    gov.torque_scale_min = 0.7  # the strain governor lowered the finger torques in this one
+    assert build_report([gov, _r("pen", 4, True)], {})["objects"][0]["governed_trials"] == 1
     json.dumps(rep)  # serialisable
     md = markdown(rep)
     assert "| pen | 3 | 33 % |" in md and "baseline" in md
