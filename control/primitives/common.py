@@ -138,9 +138,10 @@ def halted(state: StateMsg, outcome: Outcome, scale: float = 1.0) -> Generator[A
 class StrainGovernor:
     """Keeps a held grasp's strain under its limit by lowering the finger torque limits.
 
-    The strain change of each finger is taken from a reference recorded over the
-    first `n_ref` states (the grasp's start: the fingertips landed on the surface,
-    the hand still). While any finger's change is above `soft`, the scale of every
+    The strain change of each finger is taken from `ref`, the gauges in free air
+    (pick_and_place: at rest above the hover pose, before the landing), so that it
+    is the finger's load, whatever the fingertips bore when the grasp began; without
+    one, from the first `n_ref` readings it is given. While any finger's change is above `soft`, the scale of every
     finger's torque limit falls as exp(-rate t), down to `floor`; below
     `soft - hysteresis` it comes back by rate/4 per second, up to 1. Time, not
     ticks: the real hand's gauges are read every 12th cycle, and a reading is
@@ -151,12 +152,12 @@ class StrainGovernor:
     seen, `delta` the newest; a saturated gauge is `saturated`, not a strain."""
 
     def __init__(self, soft: float, limit: float, rate: float = 15.0, floor: float = 0.3,
-                 hysteresis: float = 100.0, n_ref: int = 10) -> None:
+                 hysteresis: float = 100.0, n_ref: int = 10, ref: np.ndarray | None = None) -> None:
         self.soft, self.limit = soft, limit
         self.rate, self.floor, self.hysteresis = rate, floor, hysteresis
         self.n_ref = n_ref
         self._acc: list[np.ndarray] = []
-        self.ref: np.ndarray | None = None
+        self.ref: np.ndarray | None = None if ref is None else np.asarray(ref, dtype=float).copy()
         self.scale = 1.0
         self.min_scale = 1.0
         self.delta = np.zeros(3)

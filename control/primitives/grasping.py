@@ -69,9 +69,10 @@ def grasp(ctx: Context, raw: dict) -> Prim:
     return (yield from governed(grasping(ctx, p, state), governor(p), "grasp"))
 
 
-def governor(p: GraspParams) -> StrainGovernor:
-    """The strain governor of a grasp and of the lift and transport that hold it."""
-    return StrainGovernor(p.strain_soft, p.strain_limit, p.governor_rate, p.governor_floor)
+def governor(p: GraspParams, ref: np.ndarray | None = None) -> StrainGovernor:
+    """The strain governor of a grasp and of the lift and transport that hold it;
+    `ref`: the gauges in free air (else the grasp's first readings)."""
+    return StrainGovernor(p.strain_soft, p.strain_limit, p.governor_rate, p.governor_floor, ref=ref)
 
 
 def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
@@ -198,6 +199,9 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
                        f"F{i + 1} stopped at {inner[i]:.2f} rad (jammed?)", _m(sw, max_force, state))
     # the motors' positions, the base of the hold's goals (after a breakaway, past the inner angle)
     ctx.memory["grasp_motor"] = state.robot.hand.motor_position()
+    # the fingers that closed all the way to their last goal, blocked by nothing: the
+    # hold does not drive them on (transport.squeeze)
+    ctx.memory["grasp_closed"] = inner >= np.minimum(goal, 2.4) - max(p.closed_tol, 0.03)
     ctx.memory["grasp_palm_pos"] = robot.palm_pose().pos.copy()  # the object still on the surface
     return Outcome(True, "grasp", "", _m(sw, max_force, state))
 

@@ -110,6 +110,9 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
         for _ in range(15):
             state = yield Action(xdot=np.zeros(6))
             guard.reference(state)
+        # the gauges in free air: the strain governor's reference, so it judges the
+        # fingers' load, not the change from the fingertips resting on the surface
+        ctx.memory["strain_free"] = guard.sw.ref.copy() if guard.sw.ref is not None else None
         try:
             ok = yield from move_to_pose(ctx, pos, rot, speed=p.descent_speed, ang_tol=0.01,
                                          timeout_s=p.settle_timeout_s, guard=guard.tripped)
@@ -263,7 +266,7 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
 
 def _new_governor(ctx: Context, g: GraspParams):  # noqa: ANN202
     """One strain governor per attempt, from its grasp's start to its transport's end."""
-    gov = ctx.memory["strain_governor"] = governor(g)
+    gov = ctx.memory["strain_governor"] = governor(g, ctx.memory.get("strain_free"))
     return gov
 
 
@@ -368,6 +371,6 @@ def _back_off(ctx: Context, p: PickPlaceParams, state, metrics: dict):  # noqa: 
     ok = yield from move_to_pose(ctx, robot.palm_pose().pos + n * p.backoff_rise, rot, speed=0.08,
                                  tol=0.01, timeout_s=4.0)
     state = yield Action(xdot=np.zeros(6))
-    for k in ("grasp_palm_pos", "grasp_motor", "support", "f_free", "strain_governor"):
+    for k in ("grasp_palm_pos", "grasp_motor", "grasp_closed", "support", "f_free", "strain_governor"):
         ctx.memory.pop(k, None)  # the next attempt's own
     return report("" if ok else "could not rise clear of the object"), state

@@ -44,7 +44,8 @@ class TransportParams:
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag")
 
 
-def squeeze(state, torque: float, advance: float = 0.25, grasp_motor: np.ndarray | None = None):  # noqa: ANN001, ANN201
+def squeeze(state, torque: float, advance: float = 0.25, grasp_motor: np.ndarray | None = None,  # noqa: ANN001, ANN201
+            closed: np.ndarray | None = None):
     """Hold the grasp: finger goals `advance` [rad] past where the finger motors were when
     the fingers closed on the object (`grasp_motor`, remembered by the grasp; else where
     they are now), at `torque`. From the grasp, not from now: the lift's and the
@@ -53,7 +54,11 @@ def squeeze(state, torque: float, advance: float = 0.25, grasp_motor: np.ndarray
     from the inner angle would open the distal links (it did, until 2026-12-16)."""
     h = state.robot.hand
     base = h.motor_position() if grasp_motor is None else np.asarray(grasp_motor, float)
-    return finger_cmd(np.minimum(base + advance, 2.4), h.spread, 0.5, torque)
+    # a finger the grasp closed all the way (`closed`) is not on the object: driven on,
+    # it only presses into the other fingers (Maglite trial 41: F3's gauge from 850
+    # to 1500 counts at once as the lift began)
+    adv = np.where(np.asarray(closed, bool), 0.0, advance) if closed is not None else advance
+    return finger_cmd(np.minimum(base + adv, 2.4), h.spread, 0.5, torque)
 
 
 def lift(ctx: Context, raw: dict) -> Prim:
@@ -69,7 +74,8 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
     start = pose.pos.copy()
     target = start + n * p.height
     support = payload_support(ctx)
-    ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_motor")),
+    ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_motor"),
+                                                                                         ctx.memory.get("grasp_closed")),
                                  timeout_s=p.height / p.speed * 3 + 2, first=state,
                                  i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=support)
     state = yield from hold_for(p.settle_s, support=support, ctx=ctx)  # come to rest before reading the wrist
@@ -119,7 +125,8 @@ def transporting(ctx: Context, p: TransportParams, state) -> Prim:  # noqa: ANN0
     if not np.any(dest):
         dest = pose.pos + np.array(p.offset)
     ctx.memory["destination"] = dest.copy()
-    ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_motor")),
+    ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_motor"),
+                                                                                         ctx.memory.get("grasp_closed")),
                                  timeout_s=np.linalg.norm(dest - pose.pos) / p.speed * 3 + 2, first=state,
                                  i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=payload_support(ctx))
     err = float(np.linalg.norm(ctx.robot.palm_pose().pos - dest))

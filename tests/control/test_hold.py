@@ -103,3 +103,15 @@ def test_a_cellphone_held_by_its_edges_does_not_creep_out_of_the_hand():
     moved = lb.driver.object_pose()[0] - start  # the truth, to score: never seen by the controller
     err = float(np.linalg.norm(moved[:2] - np.array(DEFAULT_OFFSET)[:2]))
     assert err < PLACE_TOLERANCE_M and abs(moved[2]) < REST_TOLERANCE_M, (err, moved)
+
+
+def test_the_hold_does_not_drive_on_a_finger_that_closed_all_the_way():
+    """A finger the grasp closed to its last goal, blocked by nothing, is not on the
+    object: driven on it presses into the other fingers (Maglite trial 41 through the
+    service: F3's gauge from 850 to 1500 counts at once as the lift began)."""
+    h = _hand([2.0, 1.6, 2.0], [0.66, 0.53, 0.66], [False] * 3)
+    state = type("S", (), {"robot": type("R", (), {"hand": h})()})()
+    cmd = squeeze(state, 1.5, 0.25, grasp_motor=np.array([2.0, 1.6, 2.0]), closed=np.array([True, False, True]))
+    assert np.asarray(cmd.value[:3]) == pytest.approx([2.0, 1.85, 2.0])
+    assert np.asarray(squeeze(state, 1.5, 0.25, grasp_motor=np.array([2.0, 1.6, 2.0])).value[:3]) == \
+        pytest.approx([2.25, 1.85, 2.25])  # without the mask: all driven on
