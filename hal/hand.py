@@ -193,6 +193,16 @@ class HandCommand:
         return trusted(cls, mode=mode, value=value, max_velocity=max_velocity,
                        max_torque=max_torque)
 
+    def same_as(self, other: HandCommand | None) -> bool:
+        """The same command, field by field: sending it again changes nothing for the
+        hand, or worse, restarts a stalled finger's move (a new move command to a puck)."""
+        return other is not None and (self is other or (
+            self.mode == other.mode
+            # np.array_equal of these finite 4-vectors, without its wrapper
+            and self.value.tolist() == other.value.tolist()
+            and self.max_velocity.tolist() == other.max_velocity.tolist()
+            and self.max_torque.tolist() == other.max_torque.tolist()))
+
     @classmethod
     def hold(cls, state: HandState) -> HandCommand:
         """Keep every motor where it is (past the inner angle of a finger that broke

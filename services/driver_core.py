@@ -311,17 +311,7 @@ class DriverCore:
     def _send_hand(self, cmd: HandCommand) -> None:
         """Send to the hand unless it is what the hand already has (saves a bus
         round trip on the real hand, and time on every tick)."""
-        last = self._sent_hand
-        if last is not None and (
-            last is cmd
-            or (
-                last.mode == cmd.mode
-                # np.array_equal of these finite 4-vectors, without its wrapper
-                and last.value.tolist() == cmd.value.tolist()
-                and last.max_velocity.tolist() == cmd.max_velocity.tolist()
-                and last.max_torque.tolist() == cmd.max_torque.tolist()
-            )
-        ):
+        if cmd.same_as(self._sent_hand):
             return
         self.driver.hand.command(cmd)
         self._sent_hand = cmd

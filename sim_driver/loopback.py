@@ -41,7 +41,7 @@ class Loopback:
         cmd = decode_command(encode_command(self.engine.step(self.state())))
         if self.driver.lifecycle.value == "active":
             self.driver.arm.command_torque(cmd.arm)
-            if not _same_hand(cmd.hand, self._sent_hand):
+            if not cmd.hand.same_as(self._sent_hand):
                 # as the service's driver (DriverCore._send_hand): a hand command the hand
                 # already has is not sent again. Sending it again restarts a stalled
                 # finger's move (a new move command to a puck), which the service never
@@ -70,9 +70,3 @@ class Loopback:
             self.tick()
         return self.engine.result(goal) or {"success": False, "reason": "timeout"}
 
-
-def _same_hand(a: HandCommand, b: HandCommand | None) -> bool:
-    return b is not None and (a is b or (
-        a.mode == b.mode and a.value.tolist() == b.value.tolist()
-        and a.max_velocity.tolist() == b.max_velocity.tolist()
-        and a.max_torque.tolist() == b.max_torque.tolist()))
