@@ -57,7 +57,7 @@ class ReleaseParams:
     max_speed: float = param(0.03, 0.001, 0.1, "cap on the compliant hand speed while opening [m/s]")
     open_inner: float = param(0.7, 0.0, 2.0, "inner angle to open to [rad]")
     waypoints: float = param(6, 1, 50, "opening waypoints")
-    finger_speed: float = param(0.4, 0.05, 2.5, "opening speed while the fingers hand the object over to the surface (the first hand_over of the opening) [rad/s] (0.4 against 0.8: Maglite 20/20 against 11/20 in-process, seeds 0-19; a fast opening shoves a heavy round object out of the fingers and it rolls)")
+    finger_speed: float = param(0.15, 0.05, 2.5, "opening speed while the fingers hand the object over to the surface (the first hand_over of the opening) [rad/s] (0.4 against 0.8: Maglite 20/20 against 11/20 in-process, seeds 0-19; a fast opening shoves a heavy round object out of the fingers and it rolls. 0.15 against 0.4: the Maglite's 5 placement failures of trials 20, 24, 35, 54, 76 placed 1.9-4.0 cm off against 2.5-6.3 cm, `tools/trace_release.py`: the Maglite hangs head-down in the grasp, touches with the head first, and its tail drops as the fingers open)")
     hand_over: float = param(0.8, 0.0, 3.0, "open this far at finger_speed, the rest at after_speed [rad]")
     after_speed: float = param(0.8, 0.05, 2.5, "opening speed once the object is handed over [rad/s]")
     finger_torque: float = param(1.0, 0.1, 1.8, "finger torque limit while opening [N m]")
@@ -141,8 +141,13 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
             if descent > stall_d + 0.001:
                 stall_d, stall_t = descent, state.robot.t
             stalled = state.robot.t - stall_t > p.stall_s  # something under the hand stops it
-            if (at_grasp if (slow_after is not None and p.to_grasp_height) else carried) \
-                    or unload > p.max_press or stalled or state.robot.t - t_touch > p.place_timeout_s:
+            why = [w for w, hit in (
+                ("grasp height" if (slow_after is not None and p.to_grasp_height) else "carried",
+                 at_grasp if (slow_after is not None and p.to_grasp_height) else carried),
+                ("max press", unload > p.max_press), ("stalled", stalled),
+                ("timeout", state.robot.t - t_touch > p.place_timeout_s)) if hit]
+            if why:
+                placed_by = why[0]  # what ended the placing, for the metrics
                 break
         if descent > p.max_descent:
             return Outcome(False, "release", f"no contact with the surface within {p.max_descent:g} m", {})
@@ -162,6 +167,7 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
         state = yield Action(xdot=np.concatenate([-n * speed, np.zeros(3)]) + hold, load=load)
     if f_r is None:
         f_r = fw.copy()
+        placed_by = "no contact"
     t1 = state.robot.t
     phases = {"descend_s": (t_touch if touched else t1) - t_hold, "place_s": t1 - t_touch if touched else 0.0}
     while state.robot.t - t1 < p.press_s:  # stop and let the object settle on the surface
@@ -219,7 +225,7 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
     placed = robot.palm_pose().pos.copy()
     dest = ctx.memory.get("destination")
     phases["open_s"] = state.robot.t - t0
-    metrics = {"impact_speed_mps": impact, "phases_s": phases}
+    metrics = {"impact_speed_mps": impact, "phases_s": phases, "placed_by": placed_by}
     if dest is not None:
         metrics["placement_error_m"] = float(np.linalg.norm((placed - dest) - np.dot(placed - dest, n) * n))
     if p.retreat > 0:
