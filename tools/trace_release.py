@@ -40,7 +40,7 @@ while lb.engine.result(g) is None and d.time() - t0 < 120:
     lb.tick()
     k += 1
     stage = lb.engine._goal.ctx.memory.get("_stage") if lb.engine._goal else None
-    if stage not in ("transport", "release") or k % 20:
+    if stage not in ("lift", "transport", "release") or k % 20:
         continue
     p, q = d.object_pose()
     qa = d._obj_qadr

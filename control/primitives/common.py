@@ -293,7 +293,8 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
                  first: StateMsg | None = None, i_limit: float = 0.02,
                  i_after_cap: bool = False, gain: float = 4.0,
                  support: PayloadSupport | None = None,
-                 guard: Callable[[StateMsg], bool] | None = None) -> Generator[Action, StateMsg, bool]:
+                 guard: Callable[[StateMsg], bool] | None = None,
+                 record: str | None = None, accel: float = 0.0) -> Generator[Action, StateMsg, bool]:
     """Servo the palm to (pos_d, rot_d) with a saturated P law on the velocity screw.
 
     The integral (clipped to `i_limit`) takes up what the velocity loop leaves,
@@ -303,7 +304,11 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
     move: the hand moves at `speed`). `gain` [1/s]
     sets how fast the last centimetres close (time constant 1/gain). `support`
     carries a held payload's weight. `guard(state)` True stops the move by
-    raising GuardTripped (a guarded move)."""
+    raising GuardTripped (a guarded move). `record` names the stage whose time series
+    gets a row per tick (palm position, commanded speed, raw strains, finger angles
+    and status, the payload the arm carries). `accel` > 0 [m/s^2] ramps the speed cap
+    up from zero at the start (a held object is not jerked; the stop is the P law's
+    exponential approach, `gain` * speed at most)."""
     state = first if first is not None else (yield Action(hand=hand))
     t0 = state.robot.t
     k, ki = gain, 1.5
@@ -335,14 +340,21 @@ def move_to_pose(ctx: Context, pos_d: np.ndarray, rot_d: np.ndarray, *, speed: f
             v = k * e[:3] + ki * integral[:3]
             w = k * e[3:] + ki * integral[3:]
         nv, nw = np.linalg.norm(v), np.linalg.norm(w)
-        if nv > speed:
-            v *= speed / nv
+        cap = speed if accel <= 0 else min(speed, accel * (state.robot.t - t0 + ctx.dt))
+        if nv > cap:
+            v *= cap / nv
         if nw > ang_speed:
             w *= ang_speed / nw
         if i_after_cap:
             v = v + ki * integral[:3]
             w = w + ki * integral[3:]
         load = support.update(state, ctx.robot.ft_rotation()) if support is not None else None
+        if record is not None:
+            h = state.robot.hand
+            ctx.record(t=state.robot.t, stage=record, pos=pose.pos, v=float(np.linalg.norm(v)),
+                       strain_raw=list(state.robot.strain.raw), inner=h.inner,
+                       status=[int(s) for s in h.status[:3]],
+                       payload_n=None if load is None else float(load[2]))
         state = yield Action(xdot=np.concatenate([v, w]), hand=hand, load=load)
         hand = None
 

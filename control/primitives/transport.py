@@ -32,6 +32,7 @@ class LiftParams:
     min_payload_n: float = param(0.5, 0.0, 20.0, "below this expected weight the wrist cannot tell held from dropped: no check [N]")
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag (0.02 and inside the cap = the old law)")
     settle_s: float = param(0.3, 0.0, 3.0, "hold still this long after the lift before reading the payload [s]")
+    accel: float = param(0.0, 0.0, 10.0, "ramp the lift's speed up at this rate [m/s^2] (0 = at once)")
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,7 @@ class TransportParams:
     hold_torque: float = param(1.5, 0.1, 1.8, "finger torque while holding [N m]")
     squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag")
+    accel: float = param(0.0, 0.0, 10.0, "ramp the transport's speed up at this rate [m/s^2] (0 = at once)")
 
 
 def squeeze(state, torque: float, advance: float = 0.25, grasp_motor: np.ndarray | None = None,  # noqa: ANN001, ANN201
@@ -77,7 +79,7 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
     ok = yield from move_to_pose(ctx, target, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_motor"),
                                                                                          ctx.memory.get("grasp_closed")),
                                  timeout_s=p.height / p.speed * 3 + 2, first=state,
-                                 i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=support)
+                                 i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=support, record="lift", accel=p.accel)
     state = yield from hold_for(p.settle_s, support=support, ctx=ctx)  # come to rest before reading the wrist
     ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
     for _ in range(60):  # 120 ms to read the payload through the filter
@@ -128,7 +130,8 @@ def transporting(ctx: Context, p: TransportParams, state) -> Prim:  # noqa: ANN0
     ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_motor"),
                                                                                          ctx.memory.get("grasp_closed")),
                                  timeout_s=np.linalg.norm(dest - pose.pos) / p.speed * 3 + 2, first=state,
-                                 i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=payload_support(ctx))
+                                 i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=payload_support(ctx),
+                                 record="transport", accel=p.accel)
     err = float(np.linalg.norm(ctx.robot.palm_pose().pos - dest))
     if not ok and err > 0.015:
         return Outcome(False, "transport", f"did not reach the destination ({err:.3f} m off)",

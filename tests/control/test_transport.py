@@ -37,3 +37,32 @@ def test_transport_keeps_to_its_speed_and_stops_at_the_destination(speed):
     assert np.linalg.norm(end - (start + offset)) < 0.01
     assert along_max < np.linalg.norm(offset) + 0.005, f"overshot the destination by {along_max - 0.2:.3f} m"
     assert vmax < 1.15 * speed, f"palm at {vmax:.3f} m/s, asked for {speed}"
+
+
+def test_transport_ramps_its_speed_up_and_records_its_series():
+    """With `accel` the palm starts gently (a held object is not jerked sideways:
+    cellphone trial 19 was shaken out of a two-finger grasp 0.3 s into the
+    transport); the stage's time series (palm, strains, fingers) is kept."""
+    lb = Loopback(SimDriver(object="pipe"), Engine())
+    lb.reset(object="pipe", seed=0)
+    d = lb.driver
+    d.activate()
+    lb.tick()
+    start = d.data.site("hand/palm").xpos.copy()
+    accel = 0.25
+    goal = lb.engine.start("transport", {"params": {"offset": [0.0, 0.15, 0.0], "accel": accel}})
+    track, t0 = [start], d.time()
+    while lb.engine.result(goal) is None and d.time() - t0 < 30:
+        lb.tick()
+        track.append(d.data.site("hand/palm").xpos.copy())
+    reply = lb.engine.result(goal)
+    assert reply is not None and reply["success"], reply
+    track = np.array(track)
+    dist = np.linalg.norm(track - start, axis=1)
+    k = int(0.2 / d.control_period)  # 0.2 s in: at most accel t^2 / 2 (5 mm), with slack for the lag
+    assert dist[k] < 0.5 * accel * 0.2 ** 2 + 0.003, f"{dist[k]:.4f} m after 0.2 s"
+    assert np.linalg.norm(track[-1] - start - [0.0, 0.15, 0.0]) < 0.01
+    s = lb.engine.series(reply["goal_id"])["transport"]
+    n = len(s["t"])
+    assert n > 100 and all(len(s[c]) == n for c in ("pos", "v", "strain_raw", "inner", "status"))
+    assert max(s["v"][: int(0.1 / d.control_period)]) <= accel * 0.1 + 1e-6
