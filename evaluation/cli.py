@@ -30,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="support-surface tilt error [deg]: the perceived normal (already off by the orientation "
                         "error) turned by up to this more (uniform in [0, this], about a random axis across it; "
                         "at most 20)")
+    p.add_argument("--params", metavar="JSON",
+                   help="pick_and_place parameters for every trial (JSON or @FILE), e.g. "
+                        "'{\"release\": {\"finger_speed\": 0.4}}': an ablation on the same seeds")
     p.add_argument("--baseline", action="store_true", help="also run the geometric baseline on the same seeds")
     p.add_argument("--workers", type=int, default=1, help="simulated robots to start (wam0..wamK-1)")
     p.add_argument("--connect", help="use robots already running behind this endpoint instead of starting them")
@@ -94,6 +97,18 @@ def main(args: argparse.Namespace) -> int:
     except (ValueError, SystemExit) as exc:
         print(f"eval: {exc}", file=sys.stderr)
         return 2
+    params = None
+    if args.params:
+        from control.params import ParamError
+        from control.primitives.sequence import stage_params
+        from services.configs import ConfigError, load_json_arg
+
+        try:  # refused here, with the field named, not at every trial
+            params = load_json_arg(args.params, "--params")
+            stage_params(params)
+        except (ConfigError, ParamError) as exc:
+            print(f"eval: --params: {exc}", file=sys.stderr)
+            return 2
     if args.sweep:
         try:
             levels = [float(x) for x in args.sweep_levels.split(",")]
@@ -106,10 +121,10 @@ def main(args: argparse.Namespace) -> int:
         specs = []
         for lv in levels:
             e = {"position_m": [lv / 100, lv / 100], "orientation_deg": [5 * lv, 5 * lv]}
-            for sp in plan(objects, args.trials, args.seed, e, True):
+            for sp in plan(objects, args.trials, args.seed, e, True, params):
                 specs.append(dataclasses.replace(sp, name=f"{sp.name}@{lv:g}cm"))
     else:
-        specs = plan(objects, args.trials, args.seed, err, args.baseline)
+        specs = plan(objects, args.trials, args.seed, err, args.baseline, params)
     if args.video_trial is not None:
         if not 0 <= args.video_trial < len(specs):
             print(f"eval: --video-trial: {args.video_trial} outside 0..{len(specs) - 1}", file=sys.stderr)
@@ -119,7 +134,7 @@ def main(args: argparse.Namespace) -> int:
         path = str((folder / f"trial{args.video_trial}.mp4").resolve())
         specs[args.video_trial] = dataclasses.replace(specs[args.video_trial], video=path)
     config = {"objects": [n for n, _ in objects], "trials": args.trials, "seed": args.seed,
-              "perception_error": err, "baseline": args.baseline, "workers": args.workers,
+              "perception_error": err, "baseline": args.baseline, "params": params, "workers": args.workers,
               "commit": commit()}
     if args.sweep:
         config["sweep"] = True

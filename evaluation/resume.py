@@ -20,7 +20,7 @@ from typing import Any
 from evaluation.trials import TrialResult, TrialSpec
 
 #: config fields that must match for the kept trials to belong to this run
-MUST_MATCH = ("seed", "perception_error", "baseline")
+MUST_MATCH = ("seed", "perception_error", "baseline", "params")
 
 
 class ResumeError(ValueError):

@@ -21,12 +21,13 @@ PAPER_ERROR = {"position_m": [0.01, 0.02], "orientation_deg": [5.0, 10.0]}
 
 
 def plan(objects: Sequence[tuple[str, str | dict[str, Any]]], trials: int, seed: int,
-         perception_error: dict[str, Any], baseline: bool) -> list[TrialSpec]:
+         perception_error: dict[str, Any], baseline: bool,
+         params: dict[str, Any] | None = None) -> list[TrialSpec]:
     specs = []
     for name, obj in objects:
         for i in range(trials):
             s = trial_seed(seed, name, i)
-            specs.append(TrialSpec(obj, name, i, s, perception_error, False))
+            specs.append(TrialSpec(obj, name, i, s, perception_error, False, params=params))
             if baseline:
                 specs.append(TrialSpec(obj, name, i, s, perception_error, True))
     return specs

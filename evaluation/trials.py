@@ -26,6 +26,7 @@ class TrialSpec:
     perception_error: dict[str, Any]
     baseline: bool = False
     video: str | None = None  # render this trial offscreen into this file
+    params: dict[str, Any] | None = None  # pick_and_place's params (eval --params); not the baseline's
 
 
 @dataclass
@@ -79,7 +80,8 @@ def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0) 
     if spec.video:
         client.query(client.keys.sim_video, {"path": spec.video}, timeout=10.0)
     try:
-        reply = client.run(primitive, {}, timeout=timeout)
+        params = {} if spec.baseline or spec.params is None else spec.params
+        reply = client.run(primitive, params, timeout=timeout)
     except Exception as exc:  # an error reply is a failed trial, not a crashed evaluation
         reply = {"success": False, "stage": "service", "reason": str(exc), "metrics": {}}
     finally:

@@ -9,7 +9,7 @@ import numpy as np
 
 from control.engine import Action, Context, Outcome
 from control.osc import pose_error
-from control.params import param, parse
+from control.params import ParamError, param, parse
 from control.perception import grasp_station, thick_station
 from control.primitives.common import (
     ForceFilter,
@@ -186,11 +186,14 @@ def stage_params(raw: dict) -> tuple[PickPlaceParams, dict]:
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
-        from control.params import ParamError
-
         raise ParamError(f"params: expected a map, got {type(raw).__name__}")
     own = {k: v for k, v in raw.items() if k not in STAGE_PARAMS}
-    p = parse(PickPlaceParams, own)
+    try:
+        p = parse(PickPlaceParams, own)
+    except ParamError as exc:
+        if "unknown parameter" in str(exc):  # a stage's map is allowed too: say so
+            raise ParamError(f"{exc}; or a map of a stage's parameters: {sorted(STAGE_PARAMS)}") from None
+        raise
     per = {}
     for name, cls in STAGE_PARAMS.items():
         sub = raw.get(name)

@@ -134,3 +134,26 @@ def test_resume_runs_only_the_missing_trials(one_worker, tmp_path):
             assert t == old[(t["name"], t["index"], t["baseline"])]
     (obj,) = more["objects"]
     assert obj["trials"] == 3 and obj["baseline"]["trials"] == 3
+
+
+def test_params_reach_every_trial_and_bad_ones_are_refused_first(one_worker, tmp_path):
+    """`--params`: pick_and_place's parameters for every trial (an ablation on the
+    same seeds), recorded in the config; checked before any robot starts (the
+    field named, exit 2); a report made with other params is not resumed."""
+    report, _ = one_worker
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    bad = subprocess.run(
+        [sys.executable, "-m", "services.cli", "eval", "--object", "pipe", "--trials", "1",
+         "--params", '{"lift": {"height": 3}}'], capture_output=True, text=True, cwd=ROOT, env=env, timeout=60)
+    assert bad.returncode == 2 and "params.lift.height" in bad.stderr, bad.stderr[-2000:]
+    first = tmp_path / "first.json"
+    first.write_text(json.dumps(report))
+    mixed = subprocess.run(
+        [sys.executable, "-m", "services.cli", "eval", "--object", "pipe", "--trials", "2", "--seed", "5",
+         "--baseline", "--params", '{"lift_height": 0.05}', "--resume", str(first)],
+        capture_output=True, text=True, cwd=ROOT, env=env, timeout=60)
+    assert mixed.returncode == 2 and "params" in mixed.stderr and "must match" in mixed.stderr, mixed.stderr[-2000:]
+    got = _eval(tmp_path, "--object", "pipe", "--trials", "1", "--seed", "5", "--params", '{"lift_height": 0.05}')
+    assert got["config"]["params"] == {"lift_height": 0.05}
+    (t,) = got["trials"]
+    assert t["lift_height_m"] is not None and abs(t["lift_height_m"] - 0.05) < 0.01, t  # default 0.12
