@@ -80,8 +80,7 @@ def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0) 
     if spec.video:
         client.query(client.keys.sim_video, {"path": spec.video}, timeout=10.0)
     try:
-        params = {} if spec.baseline or spec.params is None else spec.params
-        reply = client.run(primitive, params, timeout=timeout)
+        reply = client.run(primitive, spec.params or {}, timeout=timeout)
     except Exception as exc:  # an error reply is a failed trial, not a crashed evaluation
         reply = {"success": False, "stage": "service", "reason": str(exc), "metrics": {}}
     finally:

@@ -141,13 +141,11 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
             if descent > stall_d + 0.001:
                 stall_d, stall_t = descent, state.robot.t
             stalled = state.robot.t - stall_t > p.stall_s  # something under the hand stops it
-            why = [w for w, hit in (
-                ("grasp height" if (slow_after is not None and p.to_grasp_height) else "carried",
-                 at_grasp if (slow_after is not None and p.to_grasp_height) else carried),
-                ("max press", unload > p.max_press), ("stalled", stalled),
-                ("timeout", state.robot.t - t_touch > p.place_timeout_s)) if hit]
-            if why:
-                placed_by = why[0]  # what ended the placing, for the metrics
+            placed_by = (("grasp height" if at_grasp else None) if slow_after is not None and p.to_grasp_height
+                         else ("carried" if carried else None)) \
+                or ("max press" if unload > p.max_press else None) or ("stalled" if stalled else None) \
+                or ("timeout" if state.robot.t - t_touch > p.place_timeout_s else None)
+            if placed_by is not None:  # what ended the placing, for the metrics
                 break
         if descent > p.max_descent:
             return Outcome(False, "release", f"no contact with the surface within {p.max_descent:g} m", {})
@@ -165,11 +163,8 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
         hold = station_keep(robot, start, rot0, n, p.k_hold, p.k_hold) if p.k_hold > 0 else np.zeros(6)
         load = support.load if support is not None else None
         state = yield Action(xdot=np.concatenate([-n * speed, np.zeros(3)]) + hold, load=load)
-    if f_r is None:
-        f_r = fw.copy()
-        placed_by = "no contact"
     t1 = state.robot.t
-    phases = {"descend_s": (t_touch if touched else t1) - t_hold, "place_s": t1 - t_touch if touched else 0.0}
+    phases = {"descend_s": t_touch - t_hold, "place_s": t1 - t_touch}
     while state.robot.t - t1 < p.press_s:  # stop and let the object settle on the surface
         fw = ff.update(state, robot.ft_rotation())
         hold = station_keep(robot, start, rot0, n, p.k_hold, p.k_hold) if p.k_hold > 0 else np.zeros(6)

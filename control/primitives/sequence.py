@@ -188,12 +188,11 @@ def stage_params(raw: dict) -> tuple[PickPlaceParams, dict]:
     if not isinstance(raw, dict):
         raise ParamError(f"params: expected a map, got {type(raw).__name__}")
     own = {k: v for k, v in raw.items() if k not in STAGE_PARAMS}
-    try:
-        p = parse(PickPlaceParams, own)
-    except ParamError as exc:
-        if "unknown parameter" in str(exc):  # a stage's map is allowed too: say so
-            raise ParamError(f"{exc}; or a map of a stage's parameters: {sorted(STAGE_PARAMS)}") from None
-        raise
+    names = {f.name for f in dataclasses.fields(PickPlaceParams)}
+    if set(own) - names:  # as parse's error, naming the stage maps that are allowed too
+        raise ParamError(f"params: unknown parameter(s) {sorted(set(own) - names)}; allowed: {sorted(names)}, "
+                         f"or a map of a stage's parameters: {sorted(STAGE_PARAMS)}")
+    p = parse(PickPlaceParams, own)
     per = {}
     for name, cls in STAGE_PARAMS.items():
         sub = raw.get(name)
