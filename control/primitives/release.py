@@ -57,7 +57,7 @@ class ReleaseParams:
     max_speed: float = param(0.03, 0.001, 0.1, "cap on the compliant hand speed while opening [m/s]")
     open_inner: float = param(0.7, 0.0, 2.0, "inner angle to open to [rad]")
     waypoints: float = param(6, 1, 50, "opening waypoints")
-    finger_speed: float = param(0.15, 0.05, 2.5, "opening speed while the fingers hand the object over to the surface (the first hand_over of the opening) [rad/s] (0.4 against 0.8: Maglite 20/20 against 11/20 in-process, seeds 0-19; a fast opening shoves a heavy round object out of the fingers and it rolls. 0.15 against 0.4: the Maglite's 5 placement failures of trials 20, 24, 35, 54, 76 placed 1.9-3.7 cm off against 2.5-6.3 cm, `tools/trace_release.py`: the Maglite hangs head-down in the grasp, touches with the head first, and its tail drops as the fingers open)")
+    finger_speed: float = param(0.15, 0.05, 2.5, "opening speed while the fingers hand the object over to the surface (the first hand_over of the opening) [rad/s] (0.4 against 0.8: Maglite 20/20 against 11/20 in-process, seeds 0-19; a fast opening shoves a heavy round object out of the fingers and it rolls. 0.15 against 0.4: the Maglite's 5 placement failures of trials 20, 24, 35, 54, 76 placed 1.9-3.4 cm off against 2.6-6.2 cm, `tools/batch_trials.py maglite --indices 20,24,35,54,76`; `tools/trace_release.py`: the Maglite hangs head-down in the grasp, touches with the head first, and its tail drops as the fingers open)")
     hand_over: float = param(0.8, 0.0, 3.0, "open this far at finger_speed, the rest at after_speed [rad]")
     after_speed: float = param(0.8, 0.05, 2.5, "opening speed once the object is handed over [rad/s]")
     finger_torque: float = param(1.0, 0.1, 1.8, "finger torque limit while opening [N m]")
