@@ -255,8 +255,10 @@ class Engine:
             if np.abs(self._hold_q - r.arm.q).max() > 0.2:  # the robot was moved (reset)
                 self._hold_q = r.arm.q.copy()
             tau = self.robot.bias() + HOLD_KP * (self._hold_q - r.arm.q) - HOLD_KD * r.arm.dq
+            damping = HOLD_KD
         else:
             tau, _ = self.osc.step(r.arm.q, r.arm.dq, action.xdot, action.point)
+            damping = self.osc.gains.k_qd
             if action.load is not None:
                 tau = tau + self.robot.jacobian(self.robot.ft_position())[:3].T @ action.load
             self._hold_q = None
@@ -271,8 +273,10 @@ class Engine:
         tau.setflags(write=False)  # a frozen vector: ArmCommand takes it without a copy
         if all(map(math.isfinite, tau.tolist())):
             arm = ArmCommand.trusted(tau)  # just checked
-        else:
-            arm = ArmCommand(tau=self.robot.bias())
+            # the driver refreshes the velocity feedback in tau with its newest dq
+            return CommandMsg(seq=state.seq, arm=arm, hand=self._hand_cmd, sent_wall=time.time(),
+                              damping=damping, dq_ref=r.arm.dq)
+        arm = ArmCommand(tau=self.robot.bias())
         return CommandMsg(seq=state.seq, arm=arm, hand=self._hand_cmd, sent_wall=time.time())
 
     def _advance(self, goal: Goal, state: StateMsg) -> Action | None:

@@ -3,7 +3,13 @@
 Eq. 1 (Liegeois' resolved-rate control):
     dq_d = J+ xdot_d + lambda (I - J+ J) grad H(q)
 with H a utility that keeps the joints away from their limits and the arm away
-from singularities (manipulability).
+from singularities (manipulability). The null-space term alone cannot keep a
+joint in its range when the task itself drives it out (a reach whose elbow
+has drifted along the self-motion): within `limit_band` of a limit, a joint
+moving toward it is weighted out of J+ (weighted least norm, Chan & Dubey
+1995): J_W+ = W^-1 J^T (J W^-1 J^T)^-1 with W^-1 = (margin / band)^2 for it,
+so the other joints take the motion up and it stops at the limit instead of
+tripping the driver's. Elsewhere W = I and Eq. 1 is unchanged.
 
 Eq. 2 (computed torque with velocity feedback):
     tau = M(q) ddq_d + C(q, dq) + g(q) + K_qd (dq_d - dq)
@@ -30,15 +36,21 @@ class OscGains:
         damping: damped least-squares factor of J+ near singularities.
         accel_filter: time constant of the ddq_d differentiator [s].
         max_joint_speed: |dq_d| cap per joint [rad/s].
+        limit_band: distance from a joint limit inside which a joint moving
+            toward it is weighted out of the task [rad] (0: off).
     """
 
     k_qd: np.ndarray = field(default_factory=lambda: np.array([60.0, 60.0, 30.0, 30.0, 6.0, 6.0, 1.5]))
     null_gain: float = 0.5
     damping: float = 1e-3
     accel_filter: float = 0.02
-    max_joint_speed: np.ndarray = field(default_factory=lambda: WAM7_WORKING_VELOCITY.copy())
+    # OWD's working speeds, kept 10 % under the driver's 2.5 rad/s trip (the wrist's
+    # working speed is the trip itself: a commanded 2.5 rad/s overshoots it)
+    max_joint_speed: np.ndarray = field(
+        default_factory=lambda: np.minimum(WAM7_WORKING_VELOCITY, 0.9 * WAM7_LIMITS.velocity))
     posture: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.7, 0.0, 2.0, 0.0, 0.4, 0.0]))
     posture_weight: float = 0.3
+    limit_band: float = 0.15
 
 
 _EYE = {n: np.eye(n) for n in (6, 7)}
@@ -85,6 +97,23 @@ def joint_limit_gradient(q: np.ndarray, lower: np.ndarray = WAM7_LIMITS.lower,
     return -2.0 * (q - mid) / rng2 * 4.0
 
 
+def limit_weights(q: np.ndarray, dq: np.ndarray, band: float,
+                  lower: np.ndarray = WAM7_LIMITS.lower,
+                  upper: np.ndarray = WAM7_LIMITS.upper) -> np.ndarray | None:
+    """W^-1 of the weighted least-norm J+: (margin / band)^2 for a joint within
+    `band` of a limit and moving (by `dq`) toward it, 0 at or past it, 1
+    elsewhere; None when every joint has weight 1 (the usual case)."""
+    if band <= 0:
+        return None
+    to_lo, to_hi = q - lower, upper - q
+    if min(to_lo.min(), to_hi.min()) >= band:
+        return None
+    margin = np.where(dq < 0, to_lo, np.where(dq > 0, to_hi, band))
+    if margin.min() >= band:
+        return None
+    return np.clip(margin / band, 0.0, 1.0) ** 2
+
+
 def _clip(x: float, lo: float, hi: float) -> float:
     """``np.clip`` of one number: numpy's comparisons in its order (a NaN passes)."""
     if x != x:
@@ -120,6 +149,11 @@ class OperationalSpaceController:
         # the exact projector, so the utility term never moves the hand
         null = _eye(7) - pinv(J, rcond=1e-6) @ J
         dq = Jp @ xdot + self.gains.null_gain * null @ self.utility_gradient(q)
+        w_inv = limit_weights(q, dq, self.gains.limit_band)
+        if w_inv is not None:  # near a limit: the other joints take up the task
+            JW = J * w_inv
+            Jp = JW.T @ np.linalg.inv(JW @ J.T + self.gains.damping * _eye(J.shape[0]))
+            dq = Jp @ xdot + self.gains.null_gain * null @ self.utility_gradient(q)
         # keep the direction, scale the whole vector under the working speeds
         scale = (np.abs(dq) / self.gains.max_joint_speed).max()
         if scale > 1.0:

@@ -56,11 +56,29 @@ class StateMsg:
 
 @dataclass(frozen=True)
 class CommandMsg:
+    """A command answering state `seq`.
+
+    `damping` and `dq_ref` (optional, both or neither): `arm.tau` contains the
+    velocity feedback ``-damping * dq_ref`` computed from the measured joint
+    velocities `dq_ref` of that state. The driver refreshes that term on every
+    tick with its newest measurement, ``tau + damping (dq_ref - dq_now)``, so a
+    command that arrives late, or is held over a missed tick, still damps the
+    arm with the velocity it has now, not the one it had when the command was
+    computed (a delayed velocity loop on the light wrist joints oscillates).
+    With a fresh command ``dq_now == dq_ref`` and the torque is applied as sent.
+    """
+
     seq: int  # the state seq this command answers
     arm: ArmCommand
     hand: HandCommand
     sent_wall: float = 0.0  # sender's wall clock, for latency measurement
     extra: dict[str, Any] = field(default_factory=dict)
+    damping: np.ndarray | None = None  # joint velocity feedback gains in arm.tau [N m s/rad]
+    dq_ref: np.ndarray | None = None  # the joint velocities that feedback used [rad/s]
+
+    def __post_init__(self) -> None:
+        if (self.damping is None) != (self.dq_ref is None):
+            raise ValueError("CommandMsg: damping and dq_ref go together (both or neither)")
 
 
 # ---------------------------------------------------------------- encoding
@@ -97,13 +115,21 @@ def encode_state(msg: StateMsg) -> bytes:
     )
 
 
+def _arm_body(msg: CommandMsg) -> dict[str, Any]:
+    arm: dict[str, Any] = {"tau": msg.arm.tau.tolist()}
+    if msg.damping is not None and msg.dq_ref is not None:
+        arm["kd"] = msg.damping.tolist()
+        arm["dq"] = msg.dq_ref.tolist()
+    return arm
+
+
 def encode_command(msg: CommandMsg) -> bytes:
     h = msg.hand
     body = {
         "v": SCHEMA_VERSION,
         "seq": msg.seq,
         "sent_wall": msg.sent_wall,
-        "arm": {"tau": msg.arm.tau.tolist()},
+        "arm": _arm_body(msg),
         "hand": {
             "mode": [int(m) for m in h.mode],
             "value": h.value.tolist(),
@@ -296,6 +322,12 @@ def command_from_map(d: dict[str, Any]) -> CommandMsg:
     if min(mt.tolist()) < 0:
         raise MessageError("command.hand.max_torque: must be >= 0")
     extra = d.get("extra", {})
+    damping = dq_ref = None
+    if "kd" in arm or "dq" in arm:
+        damping = as_vector(field_of(arm, "kd", "command.arm"), N_JOINTS, "command.arm.kd")
+        dq_ref = as_vector(field_of(arm, "dq", "command.arm"), N_JOINTS, "command.arm.dq")
+        if min(damping.tolist()) < 0:
+            raise MessageError("command.arm.kd: must be >= 0")
     # checked here as the HAL constructors would: built `trusted`, not checked twice
     return CommandMsg(
         seq=as_int(field_of(d, "seq", "command"), "command.seq", 0),
@@ -310,6 +342,8 @@ def command_from_map(d: dict[str, Any]) -> CommandMsg:
         ),
         sent_wall=as_float(d.get("sent_wall", 0.0), "command.sent_wall"),
         extra=extra if isinstance(extra, dict) else {},
+        damping=damping,
+        dq_ref=dq_ref,
     )
 
 

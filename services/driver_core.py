@@ -96,6 +96,8 @@ class DriverCore:
         self.count = Counters()
         self.last_robot: RobotState | None = None
         self._last_hand: HandCommand | None = None  # the controller's, before the guard
+        # the last applied arm command's (torque, damping, dq_ref), refreshed every tick
+        self._last_arm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._sent_hand: HandCommand | None = None  # what the hand was last sent
         self._fresh_at = 0.0  # when the last fresh command was applied (or the arm)
         self._ticks_without = 0
@@ -129,6 +131,7 @@ class DriverCore:
         self._fresh_at = now
         self._ticks_without = 0
         self._last_hand = None
+        self._last_arm = None
         return {"mode": self.mode.value, "armed_at": self.arm_seq}
 
     def hold(self, reason: str) -> dict[str, Any]:
@@ -268,15 +271,25 @@ class DriverCore:
                 )
                 self._enter(Mode.HOLD, f"watchdog: no command for {ms:.0f} ms")
                 return
+            self._refresh_arm()
             self._guard_hand_only()
             return
         assert cmd is not None and tau is not None
+        if cmd.damping is not None and cmd.dq_ref is not None:
+            kd = np.minimum(cmd.damping, self.config.limits.max_damping)
+            if (kd != cmd.damping).any():
+                self.count.clamped += 1
+            tau = self._damped(tau, kd, cmd.dq_ref)
         self._fresh_at, self._ticks_without = now, 0
         try:
             if self.driver.lifecycle is not Lifecycle.ACTIVE:
                 self.driver.activate()  # the devices restart from the measured state
                 self._sent_hand = None
             self.driver.arm.command_torque(ArmCommand.trusted(tau))  # clamp_torque checked it
+            self._last_arm = (
+                None if cmd.damping is None or cmd.dq_ref is None
+                else (np.asarray(cmd.arm.tau), kd, cmd.dq_ref)
+            )
             self._last_hand = cmd.hand
             self._command_hand(cmd.hand)
             if cmd.extra.get("tare") is True:
@@ -287,6 +300,28 @@ class DriverCore:
         self.cmd_seq = cmd.seq
         self.count.applied += 1
         self.count.max_age = max(self.count.max_age, age)
+
+    def _damped(self, tau: np.ndarray, kd: np.ndarray, dq_ref: np.ndarray) -> np.ndarray:
+        """`tau` with its velocity feedback taken at the newest measured velocity:
+        ``tau + kd (dq_ref - dq_now)``, clamped (with a fresh lockstep command the
+        two velocities are the same numbers and `tau` comes back unchanged)."""
+        r = self.last_robot
+        assert r is not None
+        out, _ = clamp_torque(tau + kd * (dq_ref - r.arm.dq), self.config.limits)
+        return tau if out is None else out
+
+    def _refresh_arm(self) -> None:
+        """Between fresh commands: the held torque with its damping refreshed."""
+        if self._last_arm is None or self.driver.lifecycle is not Lifecycle.ACTIVE:
+            return
+        tau, kd, dq_ref = self._last_arm
+        clamped, _ = clamp_torque(tau, self.config.limits)
+        if clamped is None:
+            return
+        try:
+            self.driver.arm.command_torque(ArmCommand.trusted(self._damped(clamped, kd, dq_ref)))
+        except Exception as exc:
+            self.fault(f"command failed: {type(exc).__name__}: {exc}")
 
     def _watchdog_expired(self, now: float) -> bool:
         if self.config.clock == "lockstep":

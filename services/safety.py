@@ -30,6 +30,9 @@ class SafetyLimits:
         outward_speed: speed away from the range that trips inside the tolerance [rad/s].
         force_limit: largest wrist force magnitude [N].
         strain_range: raw strain counts outside which a finger stops closing.
+        max_damping: largest joint velocity feedback gain a command may ask the
+            driver to refresh every tick [N m s/rad]; larger gains are clamped
+            (K dt / I must stay well under 2 for the lightest wrist inertia).
     """
 
     joints: JointLimits = field(default_factory=lambda: WAM7_LIMITS)
@@ -37,6 +40,9 @@ class SafetyLimits:
     outward_speed: float = 0.05
     force_limit: float = 80.0
     strain_range: tuple[int, int] = RAW_SAFE_RANGE
+    max_damping: np.ndarray = field(
+        default_factory=lambda: np.array([100.0, 100.0, 50.0, 50.0, 10.0, 10.0, 2.5])
+    )
 
     def __post_init__(self) -> None:
         for name in ("position_tolerance", "outward_speed", "force_limit"):

@@ -32,7 +32,7 @@ class LiftParams:
     min_payload_n: float = param(0.5, 0.0, 20.0, "below this expected weight the wrist cannot tell held from dropped: no check [N]")
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag (0.02 and inside the cap = the old law)")
     settle_s: float = param(0.3, 0.0, 3.0, "hold still this long after the lift before reading the payload [s]")
-    accel: float = param(0.0, 0.0, 10.0, "ramp the lift's speed up at this rate [m/s^2] (0 = at once)")
+    accel: float = param(0.3, 0.0, 10.0, "ramp the lift's speed up at this rate [m/s^2] (0 = at once; the held object is not jerked: cellphone 95 % at once, 99 % at 0.3, 100 trials each through the service, RESULTS.md)")
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,7 @@ class TransportParams:
     hold_torque: float = param(1.5, 0.1, 1.8, "finger torque while holding [N m]")
     squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag")
-    accel: float = param(0.0, 0.0, 10.0, "ramp the transport's speed up at this rate [m/s^2] (0 = at once)")
+    accel: float = param(0.3, 0.0, 10.0, "ramp the transport's speed up at this rate [m/s^2] (0 = at once; see LiftParams.accel)")
 
 
 def squeeze(state, torque: float, advance: float = 0.25, grasp_motor: np.ndarray | None = None,  # noqa: ANN001, ANN201

@@ -211,8 +211,8 @@ class Goal(threading.Thread):
 def run_rearmed(c, name: str, params: dict, attempts: int = 4, timeout: float = 60) -> dict:  # noqa: ANN001
     """Arm, then run a primitive; on a realtime stack of a loaded machine the
     driver may hold the arm before or during it (the watchdog after a late
-    tick, or a joint too fast when late commands shake the wrist: safe, but
-    not what is being tested): re-arm and try again. `RETRIES` counts them."""
+    tick: safe, but not what is being tested): re-arm and try again. `RETRIES`
+    counts them (and names a joint-velocity hold if one still happens)."""
     reply: dict = {}
     for _ in range(attempts):
         try:

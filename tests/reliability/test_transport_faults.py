@@ -60,17 +60,21 @@ def test_commands_growing_older_are_refused_past_the_watchdog(tmp_path):
         c = stack.client()
         log = StateLog(c.session)
         c.arm()
-        deadline = time.monotonic() + 10
-        spontaneous = 0
+        deadline = time.monotonic() + 15
+        spontaneous, too_old_before = 0, 0
         while True:
             assert time.monotonic() < deadline, c.driver_status()
             time.sleep(0.02)
             if log.latest().state.mode == Mode.ACTIVE:
                 continue
             status = c.driver_status()
-            if status["too_old"] > 0:
-                break
-            spontaneous += 1  # a late tick on a loaded machine: re-arm, go on
+            if (status["too_old"] > too_old_before
+                    and status["fault_injection"]["delay_now_ms"] > 8.0):
+                break  # refused for the injected delay, not a scheduling hiccup
+            # a late tick on a loaded machine (a hold, or one command refused as too
+            # old long before the ramp reaches the watchdog): re-arm, go on
+            spontaneous += 1
+            too_old_before = status["too_old"]
             c.arm()
         held = log.latest().state
         log.close()
@@ -79,12 +83,12 @@ def test_commands_growing_older_are_refused_past_the_watchdog(tmp_path):
             "commands growing older (delay ramp 4 ms/s)",
             f"{status['too_old']} refused as older than {WATCHDOG_TICKS} ticks, then HOLD "
             f"({held.reason!r}) at a delay of {inj['delay_now_ms']:.1f} ms; oldest applied "
-            f"{status['max_age_ticks']} ticks; {spontaneous} earlier watchdog holds",
+            f"{status['max_age_ticks']} ticks; {spontaneous} earlier holds on the loaded machine",
             "realtime 500 Hz",
         )
         assert held.mode == Mode.HOLD and held.reason.startswith("watchdog"), held
         assert status["max_age_ticks"] <= WATCHDOG_TICKS, status
-        assert inj["delay_now_ms"] > 8.0, inj
+        assert 8.0 < inj["delay_now_ms"] < 20.0, inj  # refused soon after the delay passed 10 ms
     finally:
         stack.stop()
 
