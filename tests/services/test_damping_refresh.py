@@ -23,7 +23,8 @@ from hal.hand import HandCommand, HandMode
 from hal.messages import CommandMsg, Mode, decode_command, decode_state, encode_command, encode_state
 from services.driver_core import CoreConfig, DriverCore
 
-CLOSE = {"inner": [1.6, 1.6, 1.6], "spread": 0.0, "speed": 2.0}
+CLOSE = ("hand", {"inner": [1.6, 1.6, 1.6], "spread": 0.0, "speed": 2.0})
+MOVE = ("move", {"pos": [0.5, 0.1, -0.05], "speed": 0.2})
 
 
 def _core() -> DriverCore:
@@ -79,17 +80,18 @@ def test_damping_and_its_velocity_go_together():
         CommandMsg(seq=0, arm=ArmCommand(tau=np.zeros(7)), hand=_hand(), damping=np.zeros(7))
 
 
-def _late_loop(late_ticks: int, refresh: bool, ticks: int = 500):
-    """The Engine closing the fingers while its commands reach the driver
-    `late_ticks` ticks after the state they answer (through the wire codecs)."""
+def _late_loop(goal: tuple, late_ticks: int, refresh: bool, ticks: int = 500):
+    """The Engine running `goal` (closing the fingers, a move) while its commands
+    reach the driver `late_ticks` ticks after the state they answer (through the
+    wire codecs)."""
     core = _core()
     try:
-        return _run_late(core, late_ticks, refresh, ticks)
+        return _run_late(core, goal, late_ticks, refresh, ticks)
     finally:
         core.driver.shutdown()
 
 
-def _run_late(core: DriverCore, late_ticks: int, refresh: bool, ticks: int):
+def _run_late(core: DriverCore, goal: tuple, late_ticks: int, refresh: bool, ticks: int):
     eng = Engine()
     core.arm(now=0.0)
     sent: collections.deque = collections.deque(maxlen=late_ticks + 1)
@@ -101,7 +103,7 @@ def _run_late(core: DriverCore, late_ticks: int, refresh: bool, ticks: int):
             c = CommandMsg(seq=c.seq, arm=c.arm, hand=c.hand)
         sent.append(decode_command(encode_command(c)))
         if k == 5:
-            eng.start("hand", {"params": CLOSE})
+            eng.start(goal[0], {"params": goal[1]})
         s = core.tick(sent[0] if len(sent) > late_ticks else None, k * 0.002)
         if s.mode != Mode.ACTIVE:
             return s, peak
@@ -109,10 +111,10 @@ def _run_late(core: DriverCore, late_ticks: int, refresh: bool, ticks: int):
     return s, peak
 
 
-@pytest.mark.parametrize("late_ticks", [1, 3])
-def test_late_commands_shake_the_wrist_only_without_the_refresh(late_ticks):
-    s, _ = _late_loop(late_ticks, refresh=False)
+@pytest.mark.parametrize(("goal", "late_ticks"), [(CLOSE, 1), (CLOSE, 3), (MOVE, 2)])
+def test_late_commands_shake_the_wrist_only_without_the_refresh(goal, late_ticks):
+    s, _ = _late_loop(goal, late_ticks, refresh=False)
     assert s.mode == Mode.HOLD and "joint velocity: J" in s.reason, s.reason
-    s, peak = _late_loop(late_ticks, refresh=True)
+    s, peak = _late_loop(goal, late_ticks, refresh=True)
     assert s.mode == Mode.ACTIVE, s.reason
-    assert peak < 0.5, peak  # J7 [rad/s]; 0.11 with commands on time
+    assert peak < 0.5, peak  # J7 [rad/s]; 0.11 (closing) and 0.30 (moving) with commands on time
