@@ -7,6 +7,7 @@ many robots share the work.
 
 from __future__ import annotations
 
+import math
 import queue
 import sys
 import threading
@@ -89,53 +90,95 @@ def run_all(make_client: Callable[[str], Any], robots: Sequence[str], specs: Seq
     lock = threading.Lock()
     errors: list[str] = []
 
-    stop = threading.Event()
+    stop = threading.Event()  # Ctrl-C: start no more trials
+    abandon = threading.Event()  # Ctrl-C again: cancel those in flight, keep none of them
+    # the workers' own bookkeeping, not Thread.is_alive/join: a join interrupted by
+    # Ctrl-C can leave its thread marked finished while it runs on (CPython < 3.13,
+    # gh-90882; "finishing the 0 trials in flight" while one was)
+    running = set(robots)
+    in_flight: set[str] = set()
 
     def worker(robot: str) -> None:
-        client = make_client(robot)
+        try:
+            client = make_client(robot)
+        except BaseException:
+            with lock:
+                running.discard(robot)
+            raise
         try:
             while not stop.is_set():
                 try:
                     spec = work.get_nowait()
                 except queue.Empty:
                     return
+                with lock:
+                    in_flight.add(robot)
                 try:
                     res = run_trial(client, spec, robot, timeout=timeout)
                 except Unreachable as exc:  # the robot is gone: give the trial to another
+                    if abandon.is_set():
+                        return  # its goal was cancelled under it
                     work.put(spec)
                     with lock:
                         errors.append(f"{robot}: {exc}")
                     return
                 except ServiceError as exc:  # the robot refused this trial: a bug to report
+                    if abandon.is_set():
+                        return
                     with lock:
                         errors.append(f"{robot}: {exc}")
                     raise
+                if abandon.is_set():
+                    return  # cancelled half-way: not a trial
                 with lock:
+                    in_flight.discard(robot)
                     results.append(res)
                 if progress is not None:
                     progress.step(res.success)
         finally:
             client.close()
+            with lock:
+                running.discard(robot)
+                in_flight.discard(robot)
 
     threads = [threading.Thread(target=worker, args=(r,), daemon=True) for r in robots]
     for t in threads:
         t.start()
+
+    def wait(deadline: float = math.inf) -> None:
+        while running and time.monotonic() < deadline:
+            time.sleep(0.2)  # in short waits, so Ctrl-C reaches the main thread at once
+
     try:
-        _join(threads)
+        wait()
     except KeyboardInterrupt:  # keep what is done: finish the trials in flight, start no more
         stop.set()
-        print(f"\neval: interrupted: finishing the {sum(t.is_alive() for t in threads)} trial(s) in flight "
+        print(f"\neval: interrupted: finishing the {len(in_flight)} trial(s) in flight "
               "(Ctrl-C again to abandon them)", file=sys.stderr)
         try:
-            _join(threads)
+            wait()
         except KeyboardInterrupt:
-            pass
+            # cancel the goals in flight, so no worker is left inside a query when the
+            # interpreter exits (a thread killed inside Zenoh aborts the process:
+            # "FATAL: exception not rethrown"); the cancelled trials are not kept
+            abandon.set()
+            busy = sorted(in_flight)
+            print(f"eval: abandoning the trial(s) in flight on {busy}: cancelling their goals",
+                  file=sys.stderr)
+            for robot in busy:
+                _cancel(make_client, robot)
+            wait(time.monotonic() + 10.0)
     if not work.empty() and not stop.is_set():
         raise RuntimeError(f"{work.qsize()} trials left undone; robots failed: {errors}")
     return sorted(results, key=lambda r: (r.name, r.index, r.baseline))
 
 
-def _join(threads: Sequence[threading.Thread]) -> None:
-    for t in threads:
-        while t.is_alive():
-            t.join(0.2)  # in short waits, so Ctrl-C reaches the main thread at once
+def _cancel(make_client: Callable[[str], Any], robot: str) -> None:
+    client = make_client(robot)
+    try:
+        client.cancel(timeout=5.0)
+    except Exception as exc:  # noqa: BLE001 - best effort on the way out
+        print(f"eval: could not cancel {robot}'s goal: {exc}", file=sys.stderr)
+    finally:
+        client.close()
+

@@ -113,6 +113,43 @@ def test_ctrl_c_keeps_the_trials_done(tmp_path):
     assert "interrupted" in text
 
 
+def test_a_second_ctrl_c_cancels_the_trials_in_flight_and_exits_cleanly(tmp_path):
+    """Ctrl-C twice: the goals in flight are cancelled (not left running inside a
+    query when the interpreter exits, which aborted it: "FATAL: exception not
+    rethrown"), the cancelled trials are not kept, the report is written."""
+    import signal
+    import time
+
+    out = tmp_path / "report.json"
+    log = tmp_path / "stderr.txt"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    with log.open("wb") as err:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "services.cli", "eval", "--json", str(out), "--object", "pipe",
+             "--trials", "6", "--seed", "5"],
+            stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT, env=env)
+        deadline = time.monotonic() + 300
+        while b"1/6 trials" not in log.read_bytes() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert b"1/6 trials" in log.read_bytes(), log.read_text(errors="replace")[-2000:]
+        time.sleep(2.0)  # the next trial's pick-and-place under way
+        proc.send_signal(signal.SIGINT)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            raise
+    text = log.read_text(errors="replace")
+    assert proc.returncode == 1, text[-3000:]
+    assert "abandoning" in text and "FATAL" not in text, text[-3000:]
+    report = json.loads(out.read_text())
+    assert report["config"].get("interrupted") is True
+    assert all(t["reason"] != "cancelled" and "cancel" not in str(t["reason"]) for t in report["trials"])
+    assert 1 <= len(report["trials"]) < 6
+
+
 def test_resume_runs_only_the_missing_trials(one_worker, tmp_path):
     """`--resume`: an earlier report's trials are kept as they are, only the
     missing ones run, and a report made with other settings is refused."""
