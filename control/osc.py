@@ -8,8 +8,9 @@ joint in its range when the task itself drives it out (a reach whose elbow
 has drifted along the self-motion): within `limit_band` of a limit, a joint
 moving toward it is weighted out of J+ (weighted least norm, Chan & Dubey
 1995): J_W+ = W^-1 J^T (J W^-1 J^T)^-1 with W^-1 = (margin / band)^2 for it,
-so the other joints take the motion up and it stops at the limit instead of
-tripping the driver's. Elsewhere W = I and Eq. 1 is unchanged.
+and the null-space term weighted alike (W^-1/2 (J W^-1/2)+ projector, W^-1
+grad H), so the other joints take the motion up and it stops at the limit
+instead of tripping the driver's. Elsewhere W = I and Eq. 1 is unchanged.
 
 Eq. 2 (computed torque with velocity feedback):
     tau = M(q) ddq_d + C(q, dq) + g(q) + K_qd (dq_d - dq)
@@ -153,7 +154,11 @@ class OperationalSpaceController:
         if w_inv is not None:  # near a limit: the other joints take up the task
             JW = J * w_inv
             Jp = JW.T @ np.linalg.inv(JW @ J.T + self.gains.damping * _eye(J.shape[0]))
-            dq = Jp @ xdot + self.gains.null_gain * null @ self.utility_gradient(q)
+            # and the null-space motion too: the weighted projector on the weighted
+            # gradient (the plain one drove a weighted-out joint on into its limit)
+            sw = np.sqrt(w_inv)
+            null_w = _eye(7) - (sw[:, None] * pinv(J * sw, rcond=1e-6)) @ J
+            dq = Jp @ xdot + self.gains.null_gain * null_w @ (w_inv * self.utility_gradient(q))
         # keep the direction, scale the whole vector under the working speeds
         scale = (np.abs(dq) / self.gains.max_joint_speed).max()
         if scale > 1.0:

@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from evaluation.trials import TrialResult, TrialSpec, run_trial, trial_seed
+from evaluation.trials import TrialAbandoned, TrialResult, TrialSpec, run_trial, trial_seed
 from services.client import ServiceError, Unreachable
 
 PAPER_ERROR = {"position_m": [0.01, 0.02], "orientation_deg": [5.0, 10.0]}
@@ -97,6 +97,7 @@ def run_all(make_client: Callable[[str], Any], robots: Sequence[str], specs: Seq
     # gh-90882; "finishing the 0 trials in flight" while one was)
     running = set(robots)
     in_flight: set[str] = set()
+    clients: dict[str, Any] = {}  # the workers' own: the abandon path cancels through them
 
     def worker(robot: str) -> None:
         try:
@@ -105,6 +106,8 @@ def run_all(make_client: Callable[[str], Any], robots: Sequence[str], specs: Seq
             with lock:
                 running.discard(robot)
             raise
+        with lock:
+            clients[robot] = client
         try:
             while not stop.is_set():
                 try:
@@ -114,7 +117,9 @@ def run_all(make_client: Callable[[str], Any], robots: Sequence[str], specs: Seq
                 with lock:
                     in_flight.add(robot)
                 try:
-                    res = run_trial(client, spec, robot, timeout=timeout)
+                    res = run_trial(client, spec, robot, timeout=timeout, abandon=abandon)
+                except TrialAbandoned:
+                    return
                 except Unreachable as exc:  # the robot is gone: give the trial to another
                     if abandon.is_set():
                         return  # its goal was cancelled under it
@@ -136,6 +141,8 @@ def run_all(make_client: Callable[[str], Any], robots: Sequence[str], specs: Seq
                 if progress is not None:
                     progress.step(res.success)
         finally:
+            with lock:
+                clients.pop(robot, None)
             client.close()
             with lock:
                 running.discard(robot)
@@ -162,23 +169,33 @@ def run_all(make_client: Callable[[str], Any], robots: Sequence[str], specs: Seq
             # interpreter exits (a thread killed inside Zenoh aborts the process:
             # "FATAL: exception not rethrown"); the cancelled trials are not kept
             abandon.set()
-            busy = sorted(in_flight)
+            with lock:
+                busy = sorted(in_flight)
             print(f"eval: abandoning the trial(s) in flight on {busy}: cancelling their goals",
                   file=sys.stderr)
-            for robot in busy:
-                _cancel(make_client, robot)
-            wait(time.monotonic() + 10.0)
+            _abandon(lock, clients, in_flight, running, time.monotonic() + 10.0)
     if not work.empty() and not stop.is_set():
         raise RuntimeError(f"{work.qsize()} trials left undone; robots failed: {errors}")
     return sorted(results, key=lambda r: (r.name, r.index, r.baseline))
 
 
-def _cancel(make_client: Callable[[str], Any], robot: str) -> None:
-    client = make_client(robot)
-    try:
-        client.cancel(timeout=5.0)
-    except Exception as exc:  # noqa: BLE001 - best effort on the way out
-        print(f"eval: could not cancel {robot}'s goal: {exc}", file=sys.stderr)
-    finally:
-        client.close()
+def _abandon(lock: threading.Lock, clients: dict[str, Any], in_flight: set[str], running: set[str],
+             deadline: float) -> None:
+    """Cancel the goals in flight, through the workers' own clients, once a second
+    until every worker has returned (a goal may start after a first cancel: its
+    reset was under way) or `deadline`; a further Ctrl-C does not stop it."""
+    while running and time.monotonic() < deadline:
+        try:
+            with lock:
+                targets = [(r, clients[r]) for r in sorted(in_flight) if r in clients]
+            for robot, client in targets:
+                try:
+                    client.cancel(timeout=2.0)
+                except Exception as exc:  # noqa: BLE001 - best effort on the way out
+                    print(f"eval: could not cancel {robot}'s goal: {exc}", file=sys.stderr)
+            end = min(deadline, time.monotonic() + 1.0)
+            while running and time.monotonic() < end:
+                time.sleep(0.1)
+        except KeyboardInterrupt:
+            print("eval: still cancelling the goals in flight", file=sys.stderr)
 

@@ -69,14 +69,22 @@ def _angle_deg(q1: list[float], q2: list[float]) -> float:
     return math.degrees(2 * math.acos(min(1.0, d)))
 
 
-def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0) -> TrialResult:
-    """Run one trial on the robot `client` talks to."""
+class TrialAbandoned(Exception):
+    """The evaluation is being abandoned (a second Ctrl-C): this trial's goal is not started."""
+
+
+def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0,
+              abandon: Any = None) -> TrialResult:
+    """Run one trial on the robot `client` talks to; `abandon` (a threading.Event),
+    when set, stops it before its goal starts (`TrialAbandoned`)."""
     t0 = time.monotonic()
     trial = client.reset(object=spec.object, seed=spec.seed, perception_error=spec.perception_error)
     start = np.array(trial["true"]["pos"])
     err_m = float(np.linalg.norm(np.array(trial["perceived"]["pos"]) - start))
     err_deg = _angle_deg(trial["perceived"]["quat"], trial["true"]["quat"])
     primitive = "baseline_pick_and_place" if spec.baseline else "pick_and_place"
+    if abandon is not None and abandon.is_set():
+        raise TrialAbandoned(f"{spec.name} {spec.index}")
     if spec.video:
         client.query(client.keys.sim_video, {"path": spec.video}, timeout=10.0)
     try:

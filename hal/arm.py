@@ -111,6 +111,11 @@ class Arm(abc.ABC):
     def command_torque(self, command: ArmCommand) -> ArmCommand:
         """Apply a torque command; returns what was applied after clamping to the limits.
 
+        The driver node calls it on every tick while ACTIVE (a held-over command
+        with its damping refreshed, between the controller's), so a device-side
+        "no new torque" timeout does not see a lost controller: the node's own
+        watchdog does.
+
         Raises:
             NotActiveError: the driver is not ACTIVE.
         """

@@ -25,6 +25,8 @@ from hal.hand import N_FINGERS, N_MOTORS, FingerStatus, HandCommand, HandMode, H
 from hal.strain import RAW_MAX, RAW_MIN, StrainReading
 
 SCHEMA_VERSION = 1
+#: Largest joint velocity a command's `dq` may carry [rad/s]: 4x the driver's trip.
+MAX_DQ_REF = 10.0
 #: Largest message the codecs accept [bytes]; a state is about 600 bytes.
 MAX_MESSAGE_BYTES = 1 << 20
 
@@ -79,6 +81,9 @@ class CommandMsg:
     def __post_init__(self) -> None:
         if (self.damping is None) != (self.dq_ref is None):
             raise ValueError("CommandMsg: damping and dq_ref go together (both or neither)")
+        if self.damping is not None and self.dq_ref is not None and not (
+                np.shape(self.damping) == np.shape(self.dq_ref) == (N_JOINTS,)):
+            raise ValueError(f"CommandMsg: damping and dq_ref need {N_JOINTS} values each")
 
 
 # ---------------------------------------------------------------- encoding
@@ -328,6 +333,8 @@ def command_from_map(d: dict[str, Any]) -> CommandMsg:
         dq_ref = as_vector(field_of(arm, "dq", "command.arm"), N_JOINTS, "command.arm.dq")
         if min(damping.tolist()) < 0:
             raise MessageError("command.arm.kd: must be >= 0")
+        if max(map(abs, dq_ref.tolist())) > MAX_DQ_REF:
+            raise MessageError(f"command.arm.dq: joint velocities beyond +-{MAX_DQ_REF:g} rad/s")
     # checked here as the HAL constructors would: built `trusted`, not checked twice
     return CommandMsg(
         seq=as_int(field_of(d, "seq", "command"), "command.seq", 0),

@@ -25,7 +25,7 @@ from hal.arm import ArmCommand
 from hal.driver import Driver, Lifecycle, RobotState
 from hal.errors import HalError
 from hal.hand import HandCommand
-from hal.messages import CommandMsg, Mode, StateMsg
+from hal.messages import MAX_DQ_REF, CommandMsg, Mode, StateMsg
 from services.replies import RequestError
 from services.safety import SafetyLimits, arm_violation, clamp_torque, force_violation, guard_hand
 
@@ -276,10 +276,13 @@ class DriverCore:
             return
         assert cmd is not None and tau is not None
         if cmd.damping is not None and cmd.dq_ref is not None:
-            kd = np.minimum(cmd.damping, self.config.limits.max_damping)
-            if (kd != cmd.damping).any():
+            # the decoder refused kd < 0 and |dq| > MAX_DQ_REF; a command built in this
+            # process is held to the same here
+            kd = np.clip(cmd.damping, 0.0, self.config.limits.max_damping)
+            dq_ref = np.clip(cmd.dq_ref, -MAX_DQ_REF, MAX_DQ_REF)
+            tau, over = self._damped(tau, kd, dq_ref)
+            if not clamped and (over or (kd != cmd.damping).any() or (dq_ref != cmd.dq_ref).any()):
                 self.count.clamped += 1
-            tau = self._damped(tau, kd, cmd.dq_ref)
         self._fresh_at, self._ticks_without = now, 0
         try:
             if self.driver.lifecycle is not Lifecycle.ACTIVE:
@@ -288,7 +291,7 @@ class DriverCore:
             self.driver.arm.command_torque(ArmCommand.trusted(tau))  # clamp_torque checked it
             self._last_arm = (
                 None if cmd.damping is None or cmd.dq_ref is None
-                else (np.asarray(cmd.arm.tau), kd, cmd.dq_ref)
+                else (np.array(cmd.arm.tau), kd, dq_ref)  # copies: the sender keeps its arrays
             )
             self._last_hand = cmd.hand
             self._command_hand(cmd.hand)
@@ -301,14 +304,15 @@ class DriverCore:
         self.count.applied += 1
         self.count.max_age = max(self.count.max_age, age)
 
-    def _damped(self, tau: np.ndarray, kd: np.ndarray, dq_ref: np.ndarray) -> np.ndarray:
+    def _damped(self, tau: np.ndarray, kd: np.ndarray, dq_ref: np.ndarray) -> tuple[np.ndarray, bool]:
         """`tau` with its velocity feedback taken at the newest measured velocity:
-        ``tau + kd (dq_ref - dq_now)``, clamped (with a fresh lockstep command the
-        two velocities are the same numbers and `tau` comes back unchanged)."""
+        ``tau + kd (dq_ref - dq_now)``, clamped, and whether the clamp cut it (with a
+        fresh lockstep command the two velocities are the same numbers and `tau`
+        comes back unchanged)."""
         r = self.last_robot
         assert r is not None
-        out, _ = clamp_torque(tau + kd * (dq_ref - r.arm.dq), self.config.limits)
-        return tau if out is None else out
+        out, clamped = clamp_torque(tau + kd * (dq_ref - r.arm.dq), self.config.limits)
+        return (tau, False) if out is None else (out, clamped)
 
     def _refresh_arm(self) -> None:
         """Between fresh commands: the held torque with its damping refreshed."""
@@ -319,7 +323,7 @@ class DriverCore:
         if clamped is None:
             return
         try:
-            self.driver.arm.command_torque(ArmCommand.trusted(self._damped(clamped, kd, dq_ref)))
+            self.driver.arm.command_torque(ArmCommand.trusted(self._damped(clamped, kd, dq_ref)[0]))
         except Exception as exc:
             self.fault(f"command failed: {type(exc).__name__}: {exc}")
 

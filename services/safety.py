@@ -54,6 +54,11 @@ class SafetyLimits:
                 or v < 0
             ):
                 raise ValueError(f"safety.{name}: expected a finite number >= 0, got {v!r}")
+        kd = np.asarray(self.max_damping, dtype=float)
+        if kd.shape != (7,) or not np.all(np.isfinite(kd)) or np.any(kd < 0):
+            raise ValueError(
+                f"safety.max_damping: expected 7 finite gains >= 0, got {self.max_damping!r}"
+            )
         lo, hi = self.strain_range
         if not 0 <= lo < hi <= 4095:
             raise ValueError(

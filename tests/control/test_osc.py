@@ -122,30 +122,37 @@ def test_controller_does_not_import_the_simulator():
 
 
 def test_a_joint_at_its_limit_is_weighted_out_and_the_others_keep_the_task():
-    """Weighted least norm inside OscGains.limit_band: a task that drives J6 into its
-    upper limit is taken up by the other six joints (the screwdriver's retry launch,
-    trial 87, drove J6 to 1.61 rad and the driver held the arm)."""
+    """Weighted least norm inside OscGains.limit_band, null-space term included: a
+    task that drives J6 into its upper limit does not move it at the limit, slows
+    it 1 cm before, and where the other six joints are well conditioned they keep
+    the hand's velocity (the screwdriver's retry launch, trial 87, drove J6 to
+    1.61 rad and the driver held the arm)."""
     robot = RobotModel()
-    osc = OperationalSpaceController(robot)
-    osc.gains.null_gain = 0.0  # the task alone
-    rng = np.random.default_rng(5)
-    checked = 0
-    for _ in range(1000):
-        q = rng.uniform(WAM7_LIMITS.lower + 0.3, WAM7_LIMITS.upper - 0.3)
-        q[5] = WAM7_LIMITS.upper[5] - 0.01
-        robot.update(q, np.zeros(7))
-        J = robot.jacobian()
-        xdot = rng.normal(size=6) * 0.03
-        osc.gains.limit_band = 0.0
-        plain = osc.joint_velocity(q, xdot)
-        if plain[5] < 0.05 or np.linalg.svd(np.delete(J, 5, axis=1), compute_uv=False)[-1] < 0.15:
-            continue  # not toward the limit, or the other six joints near a singularity
-        osc.gains.limit_band = 0.15
-        weighted = osc.joint_velocity(q, xdot)
-        assert weighted[5] < 0.1 * plain[5], (plain[5], weighted[5])  # 1 cm from it; 0 at it
-        np.testing.assert_allclose(J @ weighted, xdot, atol=0.05 * np.linalg.norm(xdot))
-        checked += 1
-    assert checked >= 10
+    osc = OperationalSpaceController(robot)  # null_gain at its default
+    for margin in (0.0, 0.01):
+        rng = np.random.default_rng(5)
+        toward = kept = 0
+        for _ in range(3000):
+            q = rng.uniform(WAM7_LIMITS.lower + 0.3, WAM7_LIMITS.upper - 0.3)
+            q[5] = WAM7_LIMITS.upper[5] - margin
+            robot.update(q, np.zeros(7))
+            J = robot.jacobian()
+            xdot = rng.normal(size=6) * 0.03
+            osc.gains.limit_band = 0.0
+            plain = osc.joint_velocity(q, xdot)
+            if plain[5] < 0.05:
+                continue  # not driven toward the limit
+            osc.gains.limit_band = 0.15
+            weighted = osc.joint_velocity(q, xdot)
+            toward += 1
+            if margin == 0.0:
+                assert weighted[5] <= 1e-12, (plain[5], weighted[5])  # at the limit: not further
+            else:
+                assert weighted[5] < 0.6 * plain[5], (plain[5], weighted[5])  # 90 % of cases under 0.22x
+            if np.linalg.svd(np.delete(J, 5, axis=1), compute_uv=False)[-1] > 0.1:
+                np.testing.assert_allclose(J @ weighted, J @ plain, atol=0.05 * np.linalg.norm(xdot))
+                kept += 1
+        assert toward > 100 and kept >= 10, (toward, kept)
     q = np.array([0.0, 0.7, 0.0, 2.0, 0.0, 0.4, 0.0])  # mid-range: Eq. 1 exactly as without the band
     robot.update(q, np.zeros(7))
     xdot = np.array([0.05, 0.0, -0.02, 0.0, 0.1, 0.0])

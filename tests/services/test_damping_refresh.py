@@ -118,3 +118,43 @@ def test_late_commands_shake_the_wrist_only_without_the_refresh(goal, late_ticks
     s, peak = _late_loop(goal, late_ticks, refresh=True)
     assert s.mode == Mode.ACTIVE, s.reason
     assert peak < 0.5, peak  # J7 [rad/s]; 0.11 (closing) and 0.30 (moving) with commands on time
+
+
+def test_bad_damping_fields_are_refused_by_the_decoder():
+    from hal.errors import MessageError
+    from hal.messages import unpack
+
+    s_ok = CommandMsg(seq=1, arm=ArmCommand(tau=np.zeros(7)), hand=_hand(),
+                      damping=np.ones(7), dq_ref=np.zeros(7))
+    body = unpack(encode_command(s_ok), "command")
+    import msgpack
+
+    for arm, why in (
+        ({"kd": [-1.0] * 7, "dq": [0.0] * 7}, "command.arm.kd: must be >= 0"),
+        ({"kd": [1.0] * 3, "dq": [0.0] * 7}, "command.arm.kd: expected 7 numbers"),
+        ({"kd": [1.0] * 7}, "command.arm.dq: missing"),
+        ({"dq": [0.0] * 7}, "command.arm.kd: missing"),
+        ({"kd": [1.0] * 7, "dq": [1e308] * 7}, "command.arm.dq: joint velocities beyond"),
+        ({"kd": [1.0] * 7, "dq": [float("nan")] * 7}, "command.arm.dq[0]: must be finite"),
+    ):
+        bad = dict(body, arm={"tau": [0.0] * 7, **arm})
+        with pytest.raises(MessageError, match=why.replace("[", r"\[").replace("+", r"\+")):
+            decode_command(msgpack.packb(bad, use_bin_type=True))
+
+
+def test_a_rearm_does_not_replay_the_stored_damped_command(core):
+    """HOLD, then arm: nothing is refreshed until a command of the new period arrives
+    (the sim's brake holds the arm meanwhile)."""
+    s = _armed(core)
+    kd = np.full(7, 2.0)
+    core.tick(CommandMsg(seq=s.seq, arm=ArmCommand(tau=np.full(7, 0.5)), hand=_hand(), damping=kd,
+                         dq_ref=s.robot.arm.dq), 0.0)
+    core.hold("test")
+    s = core.tick(None, 0.0)
+    assert s.mode == Mode.HOLD
+    core.arm(now=0.0)
+    before = np.array(core.driver.arm.tau_cmd)
+    for _ in range(3):
+        s = core.tick(None, 0.0)
+        assert s.mode == Mode.ACTIVE
+    np.testing.assert_array_equal(core.driver.arm.tau_cmd, before)  # not driven by the old command
