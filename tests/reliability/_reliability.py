@@ -208,10 +208,11 @@ class Goal(threading.Thread):
             self.ended_at = time.monotonic()
 
 
-def run_rearmed(c, name: str, params: dict, attempts: int = 4, timeout: float = 60) -> dict:  # noqa: ANN001
+def run_rearmed(c, name: str, params: dict, attempts: int = 6, timeout: float = 60) -> dict:  # noqa: ANN001
     """Arm, then run a primitive; on a realtime stack of a loaded machine the
     driver may hold the arm before or during it (the watchdog after a late
-    tick: safe, but not what is being tested): re-arm and try again. `RETRIES`
+    tick, or the controller's driver-lost check after 100 ms without a state: safe,
+    but not what is being tested): re-arm and try again. `RETRIES`
     counts them (and names a joint-velocity hold if one still happens)."""
     reply: dict = {}
     for _ in range(attempts):
@@ -219,9 +220,10 @@ def run_rearmed(c, name: str, params: dict, attempts: int = 4, timeout: float = 
             c.arm()
             reply = c.run(name, params=params, timeout=timeout)
         except ServiceError as exc:
-            if exc.code != "not_ready" or "HOLD" not in exc.message:
+            # a hold, or states late by 100 ms (the controller's driver-lost check)
+            if not ((exc.code == "not_ready" and "HOLD" in exc.message) or exc.code == "driver_lost"):
                 raise
-            reply = exc.body
+            reply = {"success": False, "stage": "not_ready", "reason": exc.message}
         else:
             if reply.get("success") or "driver entered HOLD" not in str(reply.get("reason")):
                 return reply
