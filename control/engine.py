@@ -271,13 +271,13 @@ class Engine:
         lim = WAM7_LIMITS.torque
         tau = np.minimum(np.maximum(tau, -lim), lim)  # np.clip's result (a NaN stays NaN), cheaper
         tau.setflags(write=False)  # a frozen vector: ArmCommand takes it without a copy
+        dq_ref = r.arm.dq  # the driver refreshes the velocity feedback in tau with its newest dq
         if all(map(math.isfinite, tau.tolist())):
             arm = ArmCommand.trusted(tau)  # just checked
-            # the driver refreshes the velocity feedback in tau with its newest dq
-            return CommandMsg(seq=state.seq, arm=arm, hand=self._hand_cmd, sent_wall=time.time(),
-                              damping=damping, dq_ref=r.arm.dq)
-        arm = ArmCommand(tau=self.robot.bias())
-        return CommandMsg(seq=state.seq, arm=arm, hand=self._hand_cmd, sent_wall=time.time())
+        else:
+            arm, damping, dq_ref = ArmCommand(tau=self.robot.bias()), None, None
+        return CommandMsg(seq=state.seq, arm=arm, hand=self._hand_cmd, sent_wall=time.time(),
+                          damping=damping, dq_ref=dq_ref)
 
     def _advance(self, goal: Goal, state: StateMsg) -> Action | None:
         outcome: Outcome | None = None

@@ -149,7 +149,8 @@ class OperationalSpaceController:
         Jp = damped_pinv(J, self.gains.damping)
         # the exact projector, so the utility term never moves the hand
         null = _eye(7) - pinv(J, rcond=1e-6) @ J
-        dq = Jp @ xdot + self.gains.null_gain * null @ self.utility_gradient(q)
+        grad = self.utility_gradient(q)
+        dq = Jp @ xdot + self.gains.null_gain * null @ grad
         w_inv = limit_weights(q, dq, self.gains.limit_band)
         if w_inv is not None:  # near a limit: the other joints take up the task
             JW = J * w_inv
@@ -158,7 +159,7 @@ class OperationalSpaceController:
             # gradient (the plain one drove a weighted-out joint on into its limit)
             sw = np.sqrt(w_inv)
             null_w = _eye(7) - (sw[:, None] * pinv(J * sw, rcond=1e-6)) @ J
-            dq = Jp @ xdot + self.gains.null_gain * null_w @ (w_inv * self.utility_gradient(q))
+            dq = Jp @ xdot + self.gains.null_gain * null_w @ (w_inv * grad)
         # keep the direction, scale the whole vector under the working speeds
         scale = (np.abs(dq) / self.gains.max_joint_speed).max()
         if scale > 1.0:

@@ -96,7 +96,7 @@ class DriverCore:
         self.count = Counters()
         self.last_robot: RobotState | None = None
         self._last_hand: HandCommand | None = None  # the controller's, before the guard
-        # the last applied arm command's (torque, damping, dq_ref), refreshed every tick
+        # the last applied arm command's (clamped torque, damping, dq_ref), refreshed every tick
         self._last_arm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._sent_hand: HandCommand | None = None  # what the hand was last sent
         self._fresh_at = 0.0  # when the last fresh command was applied (or the arm)
@@ -275,13 +275,14 @@ class DriverCore:
             self._guard_hand_only()
             return
         assert cmd is not None and tau is not None
+        held = None  # (clamped torque, damping, dq_ref) for the ticks until the next one
         if cmd.damping is not None and cmd.dq_ref is not None:
             # the decoder refused kd < 0 and |dq| > MAX_DQ_REF; a command built in this
             # process is held to the same here
             kd = np.clip(cmd.damping, 0.0, self.config.limits.max_damping)
-            dq_ref = np.clip(cmd.dq_ref, -MAX_DQ_REF, MAX_DQ_REF)
-            tau, over = self._damped(tau, kd, dq_ref)
-            if not clamped and (over or (kd != cmd.damping).any() or (dq_ref != cmd.dq_ref).any()):
+            held = (tau, kd, np.clip(cmd.dq_ref, -MAX_DQ_REF, MAX_DQ_REF))
+            tau, over = self._damped(*held)
+            if not clamped and (over or (kd != cmd.damping).any()):
                 self.count.clamped += 1
         self._fresh_at, self._ticks_without = now, 0
         try:
@@ -289,10 +290,7 @@ class DriverCore:
                 self.driver.activate()  # the devices restart from the measured state
                 self._sent_hand = None
             self.driver.arm.command_torque(ArmCommand.trusted(tau))  # clamp_torque checked it
-            self._last_arm = (
-                None if cmd.damping is None or cmd.dq_ref is None
-                else (np.array(cmd.arm.tau), kd, dq_ref)  # copies: the sender keeps its arrays
-            )
+            self._last_arm = held  # clamp_torque's and np.clip's arrays: not the sender's
             self._last_hand = cmd.hand
             self._command_hand(cmd.hand)
             if cmd.extra.get("tare") is True:
@@ -318,12 +316,8 @@ class DriverCore:
         """Between fresh commands: the held torque with its damping refreshed."""
         if self._last_arm is None or self.driver.lifecycle is not Lifecycle.ACTIVE:
             return
-        tau, kd, dq_ref = self._last_arm
-        clamped, _ = clamp_torque(tau, self.config.limits)
-        if clamped is None:
-            return
         try:
-            self.driver.arm.command_torque(ArmCommand.trusted(self._damped(clamped, kd, dq_ref)[0]))
+            self.driver.arm.command_torque(ArmCommand.trusted(self._damped(*self._last_arm)[0]))
         except Exception as exc:
             self.fault(f"command failed: {type(exc).__name__}: {exc}")
 

@@ -80,9 +80,11 @@ def test_two_workers_give_the_same_results_as_one(one_worker, tmp_path):
     assert sorted(map(_key, two["trials"])) == sorted(map(_key, report["trials"]))
 
 
-def test_ctrl_c_keeps_the_trials_done(tmp_path):
-    """Interrupting a long run loses nothing finished: the trials in flight end,
-    no more start, the report (marked interrupted) is written, every process exits."""
+def _interrupted_eval(tmp_path: Path, args: list[str], first: bytes, pauses: list[float],
+                      wait_s: float) -> tuple[subprocess.Popen, str, dict]:
+    """Start `grasp-hal eval --json OUT ARGS`, wait for the progress bar to show
+    `first`, then send one SIGINT after each pause [s]; returns the finished
+    process, its stderr and the report."""
     import signal
     import time
 
@@ -90,23 +92,31 @@ def test_ctrl_c_keeps_the_trials_done(tmp_path):
     log = tmp_path / "stderr.txt"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     with log.open("wb") as err:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "services.cli", "eval", "--json", str(out), "--object", "pipe",
-             "--trials", "6", "--seed", "5", "--baseline"],
-            stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT, env=env)
+        proc = subprocess.Popen([sys.executable, "-m", "services.cli", "eval", "--json", str(out), *args],
+                                stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT, env=env)
         deadline = time.monotonic() + 300
-        while b"1/12 trials" not in log.read_bytes() and proc.poll() is None and time.monotonic() < deadline:
+        while first not in log.read_bytes() and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.2)  # the progress bar
-        assert b"1/12 trials" in log.read_bytes(), log.read_text(errors="replace")[-2000:]
-        proc.send_signal(signal.SIGINT)
+        assert first in log.read_bytes(), log.read_text(errors="replace")[-2000:]
+        for pause in pauses:
+            time.sleep(pause)
+            proc.send_signal(signal.SIGINT)
         try:
-            proc.wait(timeout=120)
+            proc.wait(timeout=wait_s)
         except subprocess.TimeoutExpired:
             proc.kill()
             raise
     text = log.read_text(errors="replace")
     assert proc.returncode == 1, text[-3000:]  # the report is written, but the run is not finished
-    report = json.loads(out.read_text())
+    return proc, text, json.loads(out.read_text())
+
+
+def test_ctrl_c_keeps_the_trials_done(tmp_path):
+    """Interrupting a long run loses nothing finished: the trials in flight end,
+    no more start, the report (marked interrupted) is written, every process exits."""
+    _, text, report = _interrupted_eval(
+        tmp_path, ["--object", "pipe", "--trials", "6", "--seed", "5", "--baseline"], b"1/12 trials",
+        [0.0], wait_s=120)
     assert report["config"].get("interrupted") is True
     done = len(report["trials"])
     assert 1 <= done < 12, done
@@ -117,36 +127,12 @@ def test_a_second_ctrl_c_cancels_the_trials_in_flight_and_exits_cleanly(tmp_path
     """Ctrl-C twice: the goals in flight are cancelled (not left running inside a
     query when the interpreter exits, which aborted it: "FATAL: exception not
     rethrown"), the cancelled trials are not kept, the report is written."""
-    import signal
-    import time
-
-    out = tmp_path / "report.json"
-    log = tmp_path / "stderr.txt"
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    with log.open("wb") as err:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "services.cli", "eval", "--json", str(out), "--object", "pipe",
-             "--trials", "6", "--seed", "5"],
-            stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT, env=env)
-        deadline = time.monotonic() + 300
-        while b"1/6 trials" not in log.read_bytes() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert b"1/6 trials" in log.read_bytes(), log.read_text(errors="replace")[-2000:]
-        time.sleep(2.0)  # the next trial's pick-and-place under way
-        proc.send_signal(signal.SIGINT)
-        time.sleep(1.0)
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            raise
-    text = log.read_text(errors="replace")
-    assert proc.returncode == 1, text[-3000:]
+    # the second trial's pick-and-place under way at the first Ctrl-C
+    _, text, report = _interrupted_eval(
+        tmp_path, ["--object", "pipe", "--trials", "6", "--seed", "5"], b"1/6 trials", [2.0, 1.0], wait_s=60)
     assert "abandoning" in text and "FATAL" not in text, text[-3000:]
-    report = json.loads(out.read_text())
     assert report["config"].get("interrupted") is True
-    assert all(t["reason"] != "cancelled" and "cancel" not in str(t["reason"]) for t in report["trials"])
+    assert all("cancel" not in str(t["reason"]) for t in report["trials"])
     assert 1 <= len(report["trials"]) < 6
 
 

@@ -1,5 +1,7 @@
 """E-stop: from any client (queryable, topic, `grasp-hal estop`) or through the
-supervisor it takes effect within one control tick, and it latches: no re-arm,
+supervisor it takes effect within one control tick (checked on the driver's
+clock, on the states a client saw; on a loaded machine one can be dropped on
+the way), and it latches: no re-arm,
 hold, reset or primitive undoes it until it is released.
 
 Measured on a realtime stack (one tick = 2 ms of wall time): the driver

@@ -13,14 +13,16 @@ from __future__ import annotations
 
 import collections
 
+import msgpack
 import numpy as np
 import pytest
 
 from control.engine import Engine
 from hal.arm import ArmCommand
 from hal.driver import create_driver
+from hal.errors import MessageError
 from hal.hand import HandCommand, HandMode
-from hal.messages import CommandMsg, Mode, decode_command, decode_state, encode_command, encode_state
+from hal.messages import CommandMsg, Mode, decode_command, decode_state, encode_command, encode_state, unpack
 from services.driver_core import CoreConfig, DriverCore
 
 CLOSE = ("hand", {"inner": [1.6, 1.6, 1.6], "spread": 0.0, "speed": 2.0})
@@ -117,18 +119,13 @@ def test_late_commands_shake_the_wrist_only_without_the_refresh(goal, late_ticks
     assert s.mode == Mode.HOLD and "joint velocity: J" in s.reason, s.reason
     s, peak = _late_loop(goal, late_ticks, refresh=True)
     assert s.mode == Mode.ACTIVE, s.reason
-    assert peak < 0.5, peak  # J7 [rad/s]; 0.11 (closing) and 0.30 (moving) with commands on time
+    assert peak < 0.5, peak  # J7 [rad/s]
 
 
 def test_bad_damping_fields_are_refused_by_the_decoder():
-    from hal.errors import MessageError
-    from hal.messages import unpack
-
-    s_ok = CommandMsg(seq=1, arm=ArmCommand(tau=np.zeros(7)), hand=_hand(),
+    good = CommandMsg(seq=1, arm=ArmCommand(tau=np.zeros(7)), hand=_hand(),
                       damping=np.ones(7), dq_ref=np.zeros(7))
-    body = unpack(encode_command(s_ok), "command")
-    import msgpack
-
+    body = unpack(encode_command(good), "command")
     for arm, why in (
         ({"kd": [-1.0] * 7, "dq": [0.0] * 7}, "command.arm.kd: must be >= 0"),
         ({"kd": [1.0] * 3, "dq": [0.0] * 7}, "command.arm.kd: expected 7 numbers"),
