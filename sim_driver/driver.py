@@ -473,23 +473,38 @@ class SimDriver(Driver):
             raise ConfigurationError("perceive: no trial has been reset yet (reset_trial)")
         true_p, true_q = self.object_pose()
         self._looks += 1
+        # the support surface is seen as the table it is, whatever the object did: a round
+        # object rolled by the fingers has its up axis turned (a pen rolled 75 deg gave a
+        # "surface" normal 75 deg off, and the retry's launch pose lay on its side)
         return {
             "object": self.trial["object"],
             "spec": self.trial["spec"],
-            **self._perceived_scene(self._look_rng, true_p, true_q, self._trial_error),
+            **self._perceived_scene(self._look_rng, true_p, true_q, self._trial_error,
+                                    up=self.table.rotation()[:, 2]),
             "frame": self.trial["frame"],
             "look": self._looks,
         }
 
     def _perceived_scene(self, rng: np.random.Generator, true_p: np.ndarray, true_q: np.ndarray,
-                         err: PerceptionError) -> dict[str, Any]:
+                         err: PerceptionError, up: np.ndarray | None = None) -> dict[str, Any]:
+        """The perceived object and support surface. The surface normal is the true `up`
+        (base frame) turned by the object's orientation error; without `up` (a reset:
+        the object was just set down flat, its up axis is the table's) the perceived
+        object's up axis, as the trials of record drew it."""
         spec = self.object_spec
         assert spec is not None
         perceived_p, perceived_q = _perturb(rng, true_p, true_q, err)
         # the perceived surface: under the perceived object, normal = its up axis
         rot = np.zeros(9)
-        mujoco.mju_quat2Mat(rot, perceived_q)
-        normal = rot.reshape(3, 3)[:, 2]
+        if up is None:
+            mujoco.mju_quat2Mat(rot, perceived_q)
+            normal = rot.reshape(3, 3)[:, 2]
+        else:  # the error's rotation (perceived = error * true) applied to the true up
+            t_inv, dq = np.zeros(4), np.zeros(4)
+            mujoco.mju_negQuat(t_inv, true_q)
+            mujoco.mju_mulQuat(dq, perceived_q, t_inv)
+            mujoco.mju_quat2Mat(rot, dq)
+            normal = rot.reshape(3, 3) @ np.asarray(up, float)
         dz = rng.uniform(*err.surface_height_m) * rng.choice([-1.0, 1.0])
         if err.surface_tilt_deg[1] > 0:  # drawn only when asked: other trials keep their draws
             normal = _tilt(rng, normal, err.surface_tilt_deg)

@@ -203,6 +203,7 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
     # hold does not drive them on (transport.squeeze)
     ctx.memory["grasp_closed"] = inner >= np.minimum(goal, 2.4) - max(p.closed_tol, 0.03)
     ctx.memory["grasp_palm_pos"] = robot.palm_pose().pos.copy()  # the object still on the surface
+    ctx.memory["grasp_inner"] = inner.copy()  # the lift tells a light object held from none by them
     return Outcome(True, "grasp", "", _m(sw, max_force, state))
 
 

@@ -373,6 +373,6 @@ def _back_off(ctx: Context, p: PickPlaceParams, state, metrics: dict):  # noqa: 
     ok = yield from move_to_pose(ctx, robot.palm_pose().pos + n * p.backoff_rise, rot, speed=0.08,
                                  tol=0.01, timeout_s=4.0)
     state = yield Action(xdot=np.zeros(6))
-    for k in ("grasp_palm_pos", "grasp_motor", "grasp_closed", "support", "f_free", "strain_governor"):
+    for k in ("grasp_palm_pos", "grasp_motor", "grasp_closed", "grasp_inner", "support", "f_free", "strain_governor"):
         ctx.memory.pop(k, None)  # the next attempt's own
     return report("" if ok else "could not rise clear of the object"), state

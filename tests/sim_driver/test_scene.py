@@ -167,6 +167,30 @@ def test_perceive_looks_again_at_the_object_where_it_is_now() -> None:
     assert again.perceive()["perceived"] == first["perceived"]
 
 
+def test_a_look_sees_the_table_not_the_rolled_objects_up_axis() -> None:
+    """A pen rolled about its long axis by a failed grasp: the look's surface normal is
+    the table's, off by the orientation error only (it was the pen's up axis, 75 deg off)."""
+    d = make_driver(active=False, object="pen")
+    d.reset_trial("pen", seed=4)
+    qa = d._obj_qadr
+    q = d.data.qpos[qa + 3:qa + 7].copy()
+    body_x = np.zeros(9)
+    mujoco.mju_quat2Mat(body_x, q)
+    axis = body_x.reshape(3, 3)[:, 0]  # the pen's long axis (its frame's x lies along it)
+    roll = np.array([math.cos(math.radians(37.5)), *(math.sin(math.radians(37.5)) * axis)])
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, roll, q)
+    d.data.qpos[qa + 3:qa + 7] = out
+    mujoco.mj_forward(d.model, d.data)
+    up = np.zeros(9)
+    mujoco.mju_quat2Mat(up, np.array(d.object_pose()[1]))
+    assert math.degrees(math.acos(np.clip(up.reshape(3, 3)[:, 2] @ [0, 0, 1], -1, 1))) > 70
+    for _ in range(5):
+        n = np.array(d.perceive()["surface"]["normal"])
+        angle = math.degrees(math.acos(np.clip(n @ [0, 0, 1], -1, 1)))
+        assert angle <= 10 + 1e-6 and np.linalg.norm(n) == pytest.approx(1.0)
+
+
 # ------------------------------------------------------ bad object specs
 
 
