@@ -83,6 +83,25 @@ class Context:
     memory: dict[str, Any] = field(default_factory=dict)  # shared between the stages of a sequence
     last_t: float = 0.0  # robot time of the newest state the primitive was sent [s]
     look_open: bool = False  # a fresh look (Action.perceive) may replace `perception` now
+    #: the metrics so far (a sequence keeps its own here, updated as its stages end) and the
+    #: strain watches in use: a goal that ends early (aborted by the driver, cancelled, a
+    #: bug) still reports them, its largest strain change above all
+    progress: dict[str, Any] = field(default_factory=dict)
+    watches: list[Any] = field(default_factory=list)
+
+    def watch(self, w: Any) -> Any:
+        """Register a strain watch (anything with `max_delta`, 3 counts); returns it."""
+        self.watches.append(w)
+        return w
+
+    def metrics_so_far(self) -> dict[str, Any]:
+        """The reply's metrics of a goal that did not end by itself."""
+        m = dict(self.progress)
+        spans = [np.asarray(w.max_delta, float) for w in self.watches]
+        if spans:
+            m["max_strain_delta"] = np.maximum.reduce(
+                [np.asarray(m.get("max_strain_delta", [0.0] * 3), float), *spans]).tolist()
+        return m
 
     def record(self, stage: str | None = None, **values: Any) -> None:
         """Add to this tick's row of the stage's time series (a call with `t` starts a row).
@@ -282,12 +301,13 @@ class Engine:
     def _advance(self, goal: Goal, state: StateMsg) -> Action | None:
         outcome: Outcome | None = None
         if goal.cancel_reason is not None:
-            outcome = Outcome(False, "cancelled", goal.cancel_reason)
+            outcome = Outcome(False, "cancelled", goal.cancel_reason, goal.ctx.metrics_so_far())
             goal.gen.close()
         elif state.mode == Mode.IDLE and not goal.ran:
             return None  # waiting for the driver to be armed; the node arms it
         elif state.mode != Mode.ACTIVE:
-            outcome = Outcome(False, "aborted", f"driver entered {state.mode.value.upper()}: {state.reason}")
+            outcome = Outcome(False, "aborted", f"driver entered {state.mode.value.upper()}: {state.reason}",
+                              goal.ctx.metrics_so_far())
             goal.gen.close()
         else:
             if not goal.ran:  # the goal's clock starts at its first ACTIVE tick, not at the
@@ -310,7 +330,7 @@ class Engine:
             except StopIteration as stop:
                 outcome = stop.value if isinstance(stop.value, Outcome) else Outcome(True, "done")
             except Exception as exc:  # a bug in a primitive must not kill the loop
-                outcome = Outcome(False, "error", f"{type(exc).__name__}: {exc}")
+                outcome = Outcome(False, "error", f"{type(exc).__name__}: {exc}", goal.ctx.metrics_so_far())
         self._finish(goal, outcome, state)
         return None
 
@@ -321,7 +341,7 @@ class Engine:
             self._pending = None
         if goal is not None:
             goal.gen.close()
-            self._finish(goal, Outcome(False, "aborted", reason), self.last_state)
+            self._finish(goal, Outcome(False, "aborted", reason, goal.ctx.metrics_so_far()), self.last_state)
 
     def _finish(self, goal: Goal, outcome: Outcome, state: StateMsg | None) -> None:
         t_end = state.robot.t if state is not None else 0.0

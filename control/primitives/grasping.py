@@ -78,7 +78,7 @@ def governor(p: GraspParams, ref: np.ndarray | None = None) -> StrainGovernor:
 def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
     robot = ctx.robot
     ff = ForceFilter(ctx.dt)
-    sw = StrainWatch(p.contact_strain, p.strain_limit)
+    sw = ctx.watch(StrainWatch(p.contact_strain, p.strain_limit))
     for _ in range(10):  # Algorithm 2, line 2: F_r
         f = ff.update(state, robot.ft_rotation())
         sw.record_ref(state, 10)
@@ -203,7 +203,6 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
     # hold does not drive them on (transport.squeeze)
     ctx.memory["grasp_closed"] = inner >= np.minimum(goal, 2.4) - max(p.closed_tol, 0.03)
     ctx.memory["grasp_palm_pos"] = robot.palm_pose().pos.copy()  # the object still on the surface
-    ctx.memory["grasp_inner"] = inner.copy()  # the lift tells a light object held from none by them
     return Outcome(True, "grasp", "", _m(sw, max_force, state))
 
 

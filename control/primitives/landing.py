@@ -48,7 +48,7 @@ def landing(ctx: Context, p: LandParams, state) -> Prim:  # noqa: ANN001
     robot = ctx.robot
     normal = _surface_normal(ctx)
     ff = ForceFilter(ctx.dt)
-    sw = StrainWatch(p.strain_threshold, p.strain_limit)
+    sw = ctx.watch(StrainWatch(p.strain_threshold, p.strain_limit))
     # Algorithm 1, line 2: reference strains and force, hand still
     samples = 0
     while True:

@@ -222,7 +222,8 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
     p, per = stage_params(raw)
     _need_perception(ctx)
     state = yield Action()
-    metrics: dict = {"stages": {}}
+    metrics: dict = ctx.progress  # kept in the reply if the goal ends early
+    metrics["stages"] = {}
     grasp_p = _grasp_choice(ctx, p, per["grasp"], (raw or {}).get("grasp") or {})
     metrics["grasp_mode"] = grasp_p.mode
     stages = [
@@ -248,7 +249,9 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
         if attempt >= p.retries or not _retryable(name, out):
             return Outcome(False, name, out.reason, metrics)
         attempt += 1
+        metrics["stage_running"] = "back_off"
         why, state = yield from _back_off(ctx, p, state, metrics)
+        metrics.pop("stage_running")
         if why:
             return Outcome(False, name, f"{out.reason}; no retry: {why}", metrics)
         if p.look_again:
@@ -268,7 +271,7 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
 
 def _new_governor(ctx: Context, g: GraspParams):  # noqa: ANN202
     """One strain governor per attempt, from its grasp's start to its transport's end."""
-    gov = ctx.memory["strain_governor"] = governor(g, ctx.memory.get("strain_free"))
+    gov = ctx.memory["strain_governor"] = ctx.watch(governor(g, ctx.memory.get("strain_free")))
     return gov
 
 
@@ -289,7 +292,9 @@ def _attempt(ctx: Context, stages: list, metrics: dict, state):  # noqa: ANN001,
     """Run the stages in turn; (outcome, last stage, state)."""
     for name, fn in stages:
         t_stage = state.robot.t
+        metrics["stage_running"] = name  # what an abort interrupted
         out = yield from fn(state)
+        metrics.pop("stage_running")  # it ended by itself
         metrics["stages"][name] = {"success": out.success, "reason": out.reason, **out.metrics,
                                    "duration_s": ctx.last_t - t_stage}
         for k, v in out.metrics.items():
@@ -330,7 +335,7 @@ def _back_off(ctx: Context, p: PickPlaceParams, state, metrics: dict):  # noqa: 
     pre = ctx.memory.get("preshape")
     inner = pre.inner if pre is not None else 0.7
     ff = ForceFilter(ctx.dt)
-    sw = StrainWatch(p.backoff_strain, 4095.0)
+    sw = ctx.watch(StrainWatch(p.backoff_strain, 4095.0))
     f0 = np.zeros(3)
     for _ in range(15):
         f0 = ff.update(state, robot.ft_rotation()).copy()
@@ -373,6 +378,6 @@ def _back_off(ctx: Context, p: PickPlaceParams, state, metrics: dict):  # noqa: 
     ok = yield from move_to_pose(ctx, robot.palm_pose().pos + n * p.backoff_rise, rot, speed=0.08,
                                  tol=0.01, timeout_s=4.0)
     state = yield Action(xdot=np.zeros(6))
-    for k in ("grasp_palm_pos", "grasp_motor", "grasp_closed", "grasp_inner", "support", "f_free", "strain_governor"):
+    for k in ("grasp_palm_pos", "grasp_motor", "grasp_closed", "support", "f_free", "strain_governor"):
         ctx.memory.pop(k, None)  # the next attempt's own
     return report("" if ok else "could not rise clear of the object"), state

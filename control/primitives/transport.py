@@ -29,8 +29,7 @@ class LiftParams:
     hold_torque: float = param(1.5, 0.1, 1.8, "finger torque while holding [N m]")
     squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
     min_payload_fraction: float = param(0.7, 0.0, 1.0, "held if the wrist feels this fraction of the expected weight (an object lifted by one end and dragging feels about half); not checked under min_payload_n")
-    min_payload_n: float = param(0.5, 0.0, 20.0, "below this expected weight the wrist cannot tell held from dropped: the fingers tell instead (free_advance) [N]")
-    free_advance: float = param(0.15, 0.0, 1.0, "an object lighter than min_payload_n is not held when every finger the grasp did not close all the way has closed this far past the grasp during the lift (driven squeeze_advance on, nothing stopped it); no check when all three closed all the way, nor when squeeze_advance is not above this; 0 = no check (marker trials 66 and 94 at c62957c: claimed, left on the table) [rad]")
+    min_payload_n: float = param(0.5, 0.0, 20.0, "below this expected weight the wrist cannot tell held from dropped: no check, and the metrics say so (hold_checked_by 'nothing'; the fingers cannot tell either: a marker pinched by F2 and F3 and one left on the table read the same finger angles and gauges, RESULTS.md) [N]")
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag (0.02 and inside the cap = the old law)")
     settle_s: float = param(0.3, 0.0, 3.0, "hold still this long after the lift before reading the payload [s]")
     accel: float = param(0.3, 0.0, 10.0, "ramp the lift's speed up at this rate [m/s^2] (0 = at once; the held object is not jerked: cellphone 95 % at once, 99 % at 0.3, 100 trials each through the service, RESULTS.md)")
@@ -98,35 +97,9 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
             if payload < p.min_payload_fraction * expected:
                 return Outcome(False, "lift", f"object not held: wrist feels {payload:.2f} N of "
                                f"{expected:.2f} N expected", metrics)
-    if expected is not None and expected < p.min_payload_n:
-        checked, why = fingers_hold_nothing(state, p, ctx.memory.get("grasp_inner"), ctx.memory.get("grasp_closed"))
-        if checked:
-            metrics["hold_checked_by"] = "fingers"
-        if why:
-            return Outcome(False, "lift", f"object not held: {why}", metrics)
     if not ok and lifted < 0.8 * p.height:
         return Outcome(False, "lift", f"lifted only {lifted:.3f} m of {p.height:g} m", metrics)
     return Outcome(True, "lift", "", metrics)
-
-
-def fingers_hold_nothing(state, p: LiftParams, grasp_inner, closed) -> tuple[bool, str]:  # noqa: ANN001
-    """(checked, why the fingers hold nothing or ""): the check for an object too light
-    for the wrist to weigh. The lift drives each finger the grasp did not close all
-    the way squeeze_advance past the grasp; a finger on the object is stopped by it,
-    so if every such finger travelled free_advance or more, nothing is between them.
-    When the grasp closed all three all the way there is no telling (a marker caged in
-    the curled fingers, carried, reads as a pen left behind: no gauge loaded): not
-    checked; nor without the grasp's angles (a lift on its own)."""
-    if p.free_advance <= 0 or p.squeeze_advance <= p.free_advance or grasp_inner is None or closed is None:
-        return False, ""
-    adv = np.asarray(state.robot.hand.inner[:3], float) - np.asarray(grasp_inner, float)[:3]
-    open_ = [i for i in range(3) if not bool(np.asarray(closed)[i])]
-    if not open_:
-        return False, ""
-    if all(adv[i] >= p.free_advance for i in open_):
-        moved = ", ".join(f"F{i + 1} +{adv[i]:.2f} rad" for i in open_)
-        return True, f"the fingers closed on past the grasp during the lift ({moved}): nothing between them"
-    return True, ""
 
 
 def payload_support(ctx: Context) -> PayloadSupport:
