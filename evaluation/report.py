@@ -62,6 +62,8 @@ def summarize(results: list[TrialResult]) -> dict[str, Any]:
         "strain_limit_breaches": int(sum(1 for r in results if max(r.max_strain, default=0.0) >= STRAIN_LIMIT)),
         # trials where the strain governor lowered the finger torques (StrainGovernor)
         "governed_trials": int(sum(1 for r in results if r.torque_scale_min < 1.0)),
+        # claimed successes whose hold nothing checked (an object under the wrist's 0.5 N)
+        "unchecked_claims": int(sum(1 for r in results if r.claimed_success and r.hold_checked_by == "nothing")),
     }
 
 
@@ -101,4 +103,9 @@ def markdown(report: dict[str, Any]) -> str:
             else:
                 row += " - | - |"
         lines.append(row)
+    unchecked = [f"{o['name']} {o['unchecked_claims']} of {o['trials']}" for o in report["objects"]
+                 if o.get("unchecked_claims")]
+    if unchecked:
+        lines.append("")
+        lines.append("claimed with no check of the hold (too light for the wrist to weigh): " + ", ".join(unchecked))
     return "\n".join(lines)

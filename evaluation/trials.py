@@ -53,6 +53,9 @@ class TrialResult:
     goal_id: str = ""
     attempts: int = 1  # grasp attempts the pick and place made (PickPlaceParams.retries)
     torque_scale_min: float = 1.0  # the lowest finger-torque scale of the strain governor (1: it never acted)
+    #: what the lift checked the hold by (the last attempt's): "wrist" (the payload's weight),
+    #: "nothing" (an object too light to weigh: the claim is unchecked), None (no lift)
+    hold_checked_by: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -122,4 +125,5 @@ def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0,
         goal_id=str(reply.get("goal_id", "")),
         attempts=max(1, len(m.get("attempts", []) or [None])),
         torque_scale_min=float(m.get("torque_scale_min", 1.0)),
+        hold_checked_by=stages.get("lift", {}).get("hold_checked_by"),
     )

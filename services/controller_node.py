@@ -523,17 +523,36 @@ class ControllerNode:
             if self.config.supervised and os.getppid() != self._ppid:
                 self._orphaned("parent exited")
         self._abort(SHUTDOWN)
+        slow = _SlowSteps()  # the supervisor kills a controller not gone in 5 s: say what took long
         for w in self._waiters:
             w.join(timeout=1.0)
+        slow.step("waiting for the goals' replies", [w.name for w in self._waiters if w.is_alive()])
         # wake the stepper (blocked in recv) with a sample only this session sees
         session.put(k.state, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
         stepper.join(timeout=2.0)
+        slow.step("stopping the stepping thread", ["step"] if stepper.is_alive() else [])
         self._decl.append(self._state_sub)
         for d in self._decl:  # no callback may run into a closed session
             try:
                 d.undeclare()
             except zenoh.ZError:
                 pass
+        slow.step("undeclaring", [])
+
+
+class _SlowSteps:
+    """Logs a shutdown step that took longer than `limit_s`, with the threads still alive."""
+
+    def __init__(self, limit_s: float = 0.5) -> None:
+        self.limit_s = limit_s
+        self.t = time.monotonic()
+
+    def step(self, what: str, alive: list[str]) -> None:
+        now = time.monotonic()
+        if now - self.t > self.limit_s or alive:
+            log.warning("stopping: %s took %.1f s%s", what, now - self.t,
+                        f" (still running: {', '.join(alive)})" if alive else "")
+        self.t = now
 
 
 def main(config: ControllerNodeConfig, stop: threading.Event | None = None) -> int:
@@ -548,6 +567,9 @@ def main(config: ControllerNodeConfig, stop: threading.Event | None = None) -> i
     engine = Engine(primitives=registry, dt=config.dt)
     with open_session(config.zenoh) as session:
         ControllerNode(config, engine, stop).run(session)
+        slow = _SlowSteps()
+    slow.step("closing the Zenoh session", [t.name for t in threading.enumerate()
+                                           if t is not threading.current_thread() and not t.daemon])
     log.info("controller stopped")
     return 0
 

@@ -67,6 +67,18 @@ def test_a_success_after_a_retry_is_not_a_first_attempt_success():
     assert "| hammer | 3 | 67 % | 21-94 % | 33 % |" in markdown(build_report(res, {}))
 
 
+def test_claims_the_lift_could_not_check_are_counted_and_said():
+    light = [_r("pen", i, i < 2) for i in range(3)]
+    for r in light:
+        r.hold_checked_by = "nothing"  # 0.1 N: under what the wrist weighs
+    heavy = _r("hammer", 0, True)
+    heavy.hold_checked_by = "wrist"
+    rep = build_report(light + [heavy], {})
+    by = {o["name"]: o for o in rep["objects"]}
+    assert by["pen"]["unchecked_claims"] == 2 and by["hammer"]["unchecked_claims"] == 0
+    assert "claimed with no check of the hold (too light for the wrist to weigh): pen 2 of 3" in markdown(rep)
+
+
 def test_eval_surface_error_options_reach_the_perception_error():
     from evaluation.cli import parse_error
     from services.cli import parser
