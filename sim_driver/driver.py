@@ -494,16 +494,16 @@ class SimDriver(Driver):
         spec = self.object_spec
         assert spec is not None
         perceived_p, perceived_q = _perturb(rng, true_p, true_q, err)
-        # the perceived surface: under the perceived object, normal = its up axis
-        rot = np.zeros(9)
-        if up is None:
+        # the perceived surface: under the perceived object
+        if up is None:  # normal = the perceived object's up axis
+            rot = np.zeros(9)
             mujoco.mju_quat2Mat(rot, perceived_q)
             normal = rot.reshape(3, 3)[:, 2]
         else:  # the error's rotation (perceived = error * true) applied to the true up
-            t_inv, dq = np.zeros(4), np.zeros(4)
+            t_inv, dq, rot = np.zeros(4), np.zeros(4), np.zeros(9)
             mujoco.mju_negQuat(t_inv, true_q)
             mujoco.mju_mulQuat(dq, perceived_q, t_inv)
-            mujoco.mju_quat2Mat(rot, dq)
+            mujoco.mju_quat2Mat(rot, dq)  # (not mju_rotVecQuat: the runs of record drew it so, bit for bit)
             normal = rot.reshape(3, 3) @ np.asarray(up, float)
         dz = rng.uniform(*err.surface_height_m) * rng.choice([-1.0, 1.0])
         if err.surface_tilt_deg[1] > 0:  # drawn only when asked: other trials keep their draws
