@@ -50,8 +50,17 @@ class HandGeometry:
     knuckle_radius: float = 0.025  # palm centre to each spread (knuckle) axis
     knuckle_to_inner: float = 0.050  # spread axis to the inner joint
     inner_length: float = 0.070
-    distal_length: float = 0.050  # distal joint to fingertip (GraspIt: 0.055)
+    #: distal joint to the end of the fingertip, along the link. Barrett's DH puts the
+    #: fingertip frame 50 mm along the link (A3); the link itself, in the
+    #: CAD-derived model of GraspIt (graspit-simulator/graspit,
+    #: models/robots/Barrett: the distal link 55 mm long, its mesh link3.iv
+    #: reaching 2 mm beyond), ends 57 mm from the joint.
+    distal_length: float = 0.057
     distal_offset: float = math.radians(42.0)  # fixed bend of the distal link
+    #: the fingertip point (site ``hand/Fi/tip``, the controller's fingertip) sits
+    #: this far off the link's axis toward the pad, on the middle of the link's end
+    #: face (GraspIt's mesh: the face spans 3.2 mm behind the axis to 10.7 mm in front)
+    tip_offset: float = 0.00375
     mount_offset: float = 0.060  # wrist flange to the hand base
     palm_offset: float = 0.080  # hand base to the palm surface
     palm_radius: float = 0.045

@@ -61,6 +61,7 @@ class MjcfParts:
     actuator: str
     sensor: str
     equality: str
+    asset: str = ""
 
 
 # Collision/visual geoms of each DH link, in the link frame:
@@ -120,13 +121,53 @@ def _rx(a: float) -> np.ndarray:
     return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
 
 
+#: Outline of the distal link in the plane it closes in [mm]: (along the link from
+#: the distal joint, across it toward the pad). From GraspIt's CAD-derived
+#: BarrettHand mesh (graspit-simulator/graspit, models/robots/Barrett/iv/link3.iv,
+#: its frame 55 mm along the link), simplified to its convex outline: a flat
+#: pad 10.7 mm off the axis, the back tapering from 9 mm at the joint to 3.2 mm
+#: at the tip, the end face at 55-57 mm with 1 mm chamfers, and the knuckle
+#: around the joint. Each point carries the link's half-width there [mm]: 11.5
+#: (23 mm wide), narrowing to 8.5 on the chamfers.
+DISTAL_OUTLINE_MM: tuple[tuple[float, float, float], ...] = (
+    (-10.5, -9.1, 11.5), (-10.5, 1.2, 11.5), (-10.0, 4.2, 11.5), (-1.0, 10.7, 11.5),
+    (55.0, 10.7, 11.5), (56.0, 9.7, 10.5), (57.0, 7.7, 8.5), (57.0, -0.2, 8.5),
+    (56.0, -2.2, 10.5), (55.0, -3.2, 11.5), (9.0, -7.4, 11.5), (-4.6, -8.6, 11.5),
+)
+
+
+def _distal_frame(g) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors, in the distal body's frame, along the distal link (toward the
+    fingertip) and across it toward the pad (the side that closes on an object)."""
+    off = g.distal_offset
+    return (np.array([math.cos(off), 0.0, math.sin(off)]),
+            np.array([-math.sin(off), 0.0, math.cos(off)]))
+
+
+def distal_vertices(g) -> np.ndarray:
+    """Vertices of the distal link's convex hull in the distal body's frame [m]
+    (DISTAL_OUTLINE_MM, stretched along the link to ``distal_length``)."""
+    u_dir, p_dir = _distal_frame(g)
+    w_dir = np.array([0.0, 1.0, 0.0])
+    scale = g.distal_length / (max(o[0] for o in DISTAL_OUTLINE_MM) / 1000.0)
+    return np.array([(u / 1000.0 * scale) * u_dir + p / 1000.0 * p_dir + s * w / 1000.0 * w_dir
+                     for u, p, w in DISTAL_OUTLINE_MM for s in (-1.0, 1.0)])
+
+
+def _hand_assets(desc: RobotDescription) -> str:
+    v = distal_vertices(desc.hand_geometry)
+    return f'<mesh name="hand/distal" vertex="{_f(*v.reshape(-1))}"/>'
+
+
 def _finger_xml(name: str, desc: RobotDescription) -> str:
     """Inner and distal bodies of a finger in its own frame (x radial out, z palm normal)."""
     g = desc.hand_geometry
     r = desc.hand_ranges
     m = desc.hand_masses
     li, ld, off = g.inner_length, g.distal_length, g.distal_offset
-    tip = (ld * math.cos(off), 0.0, ld * math.sin(off))
+    u_dir, p_dir = _distal_frame(g)
+    tip = tuple(ld * u_dir + g.tip_offset * p_dir)
+    link_quat = _f(math.cos(-off / 2), 0, math.sin(-off / 2), 0)  # x along the link, z to the pad
     # Inner link inertia: a slender rod about its end axis; distal likewise.
     ii = m.inner * li * li / 12
     idl = m.distal * ld * ld / 12
@@ -138,10 +179,9 @@ def _finger_xml(name: str, desc: RobotDescription) -> str:
   <geom name="hand/{name}/inner/g0" class="finger" type="capsule" size="0.009" fromto="0.005 0 0 {li - 0.005:.6g} 0 0"/>
   <body name="hand/{name}/distal" pos="{li:.6g} 0 0">
     <joint name="hand/{name}/distal" axis="{axis}" range="{_f(*r.outer)}" armature="{FINGER_ARMATURE}" damping="0.01"/>
-    <inertial pos="{_f(*(np.array(tip) / 2))}" quat="{_f(math.cos(-off / 2), 0, math.sin(-off / 2), 0)}" mass="{m.distal}" diaginertia="{_f(idl / 20, idl, idl)}"/>
+    <inertial pos="{_f(*(ld / 2 * u_dir))}" quat="{link_quat}" mass="{m.distal}" diaginertia="{_f(idl / 20, idl, idl)}"/>
     <site name="hand/{name}/strain" size="0.005"/>
-    <geom name="hand/{name}/distal/g0" class="finger" type="capsule" size="0.008" fromto="0.004 0 {0.004 * math.tan(off):.6g} {_f(*(np.array(tip) * 0.85))}"/>
-    <geom name="hand/{name}/tip" class="fingertip" type="sphere" size="0.008" pos="{_f(*(np.array(tip) * 0.85))}"/>
+    <geom name="hand/{name}/tip" class="fingertip" type="mesh" mesh="hand/distal"/>
     <site name="hand/{name}/tip" pos="{_f(*tip)}" size="0.004"/>
   </body>
 </body>"""
@@ -233,6 +273,7 @@ def robot_parts(
     ] + [f'<torque name="hand/{n}/strain" site="hand/{n}/strain"/>' for n in FINGERS]
     equality = '<joint name="hand/spread_coupling" joint1="hand/F2/spread" joint2="hand/F1/spread" polycoef="0 1 0 0 0"/>'
     return MjcfParts(
+        asset=_hand_assets(desc),
         default=default,
         body=body,
         actuator="\n".join(acts),
@@ -261,6 +302,7 @@ def robot_mjcf(desc: RobotDescription = WAM7_BH280, timestep: float = 0.001) -> 
 <compiler angle="radian" autolimits="true"/>
 {OPTION.format(timestep=timestep)}
 <default>{p.default}</default>
+<asset>{p.asset}</asset>
 <worldbody>
 {p.body}
 </worldbody>

@@ -143,6 +143,7 @@ def scene_mjcf(
 <asset>
   <texture name="grid" type="2d" builtin="checker" rgb1="0.3 0.35 0.4" rgb2="0.25 0.3 0.35" width="256" height="256"/>
   <material name="grid" texture="grid" texrepeat="8 8"/>
+  {parts.asset}
 </asset>
 <worldbody>
   <light pos="0.5 -0.5 2.5" dir="0 0.2 -1" diffuse="0.8 0.8 0.8"/>

@@ -52,7 +52,7 @@ class GraspParams:
     envelop_pair_scale: float = param(1.0, 0.2, 1.0, "F1's and F2's envelop torque relative to F3's (with pair_torque_scale on top where it applies); 1/(2 cos spread) balances the pair's push along F3's axis against F3's")
     strain_limit: float = param(1500.0, 50.0, 2000.0, "abort above this strain change [counts]")
     strain_soft: float = param(1200.0, 0.0, 2000.0, "strain governor (common.StrainGovernor): above this strain change on any finger every finger's torque limit is lowered, from the grasp through the transport, so a squeeze ends under strain_limit instead of at it [counts]; 0 = off")
-    governor_rate: float = param(15.0, 0.5, 250.0, "above strain_soft the torque limits fall as exp(-governor_rate t) (3 % per 2 ms tick); below strain_soft - 100 they come back by governor_rate / 4 per second [1/s]")
+    governor_rate: float = param(40.0, 0.5, 250.0, "above strain_soft the torque limits fall as exp(-governor_rate t) (8 % per 2 ms tick; 15 before the 57 mm fingertips lengthened the gauge's lever: the Maglite's trial 0 then went past strain_limit in its lift, 1512 counts, in-process); below strain_soft - 100 they come back by governor_rate / 4 per second [1/s]")
     governor_floor: float = param(0.3, 0.05, 1.0, "the governor lowers the torque limits to no less than this fraction")
     force_limit: float = param(40.0, 1.0, 80.0, "abort above this tared wrist force [N]")
     timeout_s: float = param(25.0, 0.5, 120.0, "give up after this long [s]")

@@ -20,10 +20,12 @@ from hal.hand import BH280_GEOMETRY, HandGeometry
 def fingertip_offset(inner: float, geom: HandGeometry = BH280_GEOMETRY) -> tuple[float, float]:
     """(radial distance from the palm centre, depth below the palm) of a fingertip
     [m] at inner angle `inner` with the distal at inner/3 (F3's geometry)."""
-    a2 = inner + geom.distal_offset + inner / 3
+    a2 = inner + geom.distal_offset + inner / 3  # the distal link's direction
+    # the fingertip: distal_length along the link, tip_offset across it toward the pad
     r = (geom.knuckle_radius + geom.knuckle_to_inner + geom.inner_length * math.cos(inner)
-         + geom.distal_length * math.cos(a2))
-    z = geom.inner_length * math.sin(inner) + geom.distal_length * math.sin(a2)
+         + geom.distal_length * math.cos(a2) - geom.tip_offset * math.sin(a2))
+    z = (geom.inner_length * math.sin(inner) + geom.distal_length * math.sin(a2)
+         + geom.tip_offset * math.cos(a2))
     return r, z
 
 
@@ -100,15 +102,27 @@ def auto_grasp_mode(perception: dict | None, flat_ratio: float = FLAT_RATIO) -> 
     return "envelop" if ext[2] < flat_ratio * ext[1] else "pinch"
 
 
-THIN_HEIGHT = 0.016  # m: the fingertip pad's diameter
+THIN_HEIGHT = 0.016  # m: about the fingertip's end face (14 mm across, GraspIt's mesh)
+
+
+#: F_t of a thin object's grasp [N] (GraspParams.f_attract is 2): the cellphone,
+#: trials 0-5 in-process, 5/6 held against 3/6 at 2 N (tools/batch_trials.py)
+THIN_ATTRACT = 6.0
+
+
+def flat_distal_inner(geom: HandGeometry = BH280_GEOMETRY) -> float:
+    """The inner angle at which the distal link (at 1/3 of it) lies parallel to the
+    palm [rad]: inner + offset + inner/3 = pi."""
+    return (math.pi - geom.distal_offset) * 3.0 / 4.0
 
 
 def thin_object(perception: dict | None, height: float = THIN_HEIGHT) -> bool:
-    """An object lower than the fingertip pad (a cellphone, a pen): a finger that
-    keeps pushing after contact wedges its edge up onto the opposite fingertips,
-    so each finger stops at contact (the paper's pinch). Measured on the
-    cellphone (tools/batch_trials.py, 6 trials): 5/6 held stopping at contact,
-    3/6 pushing; the hammer (25 mm) 6/6 pushing, 3/6 stopping."""
+    """An object lower than the fingertip's end face (a cellphone, a pen): the
+    fingertips meet it with their end faces, low on the table, and ride up over
+    it unless pressed down. Its grasp (sequence._grasp_choice) closes only until
+    the distal links lie flat (flat_distal_inner), keeps each finger pushing
+    after contact and presses the fingertips onto the surface harder
+    (THIN_ATTRACT)."""
     if perception is None:
         return False
     return bool(2 * float(np.asarray(perception["extent"], float)[2]) < height)

@@ -24,7 +24,15 @@ from control.primitives.common import (
 )
 from control.primitives.grasping import GraspParams, governor, grasping
 from control.primitives.landing import LandParams, landing
-from control.primitives.preshape import auto_grasp_mode, choose_preshape, fingertip_offset, launch_pose, thin_object
+from control.primitives.preshape import (
+    THIN_ATTRACT,
+    auto_grasp_mode,
+    choose_preshape,
+    fingertip_offset,
+    flat_distal_inner,
+    launch_pose,
+    thin_object,
+)
 from control.primitives.release import ReleaseParams, releasing
 from control.primitives.transport import LiftParams, TransportParams, lifting, transporting
 
@@ -213,8 +221,12 @@ def _grasp_choice(ctx: Context, p: PickPlaceParams, g: GraspParams, given: dict)
         return dataclasses.replace(g, mode=p.grasp_mode)
     if "mode" not in given:
         g = dataclasses.replace(g, mode=auto_grasp_mode(ctx.perception))
-    if "push_on_contact" not in given:
-        g = dataclasses.replace(g, push_on_contact=not thin_object(ctx.perception))
+    if thin_object(ctx.perception):
+        # fingertips with flat end faces (GraspIt's distal link, robot_model.mjcf)
+        # ride up over an object lower than the face: close only until the distal
+        # links lie flat, keep pushing after contact, press the tips on the table
+        thin = {"push_on_contact": True, "final_inner": flat_distal_inner(), "f_attract": THIN_ATTRACT}
+        g = dataclasses.replace(g, **{k: v for k, v in thin.items() if k not in given})
     return g
 
 

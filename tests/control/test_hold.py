@@ -85,18 +85,19 @@ def test_a_grasp_stopped_at_its_strain_limit_leaves_the_fingers_where_they_are()
 
 
 def test_a_cellphone_held_by_its_edges_does_not_creep_out_of_the_hand():
-    """In-process, cellphone trial 0: held by F1 and F3 at its edges after the lift,
-    the phone used to creep out of the fingertips (MuJoCo's soft friction needs a
-    slip velocity; the contact forces fell from 8.6 to 4.5 N in 2 s with the fingers
-    still) and fell 0.3 s into the transport. With the no-slip pass
-    (robot_model/mjcf.py) it is carried and set down where it was carried."""
+    """In-process, a cellphone held by its edges after the lift (trial 2; trial 0
+    with the fingertips of sessions 1-11): the phone used to creep out of the
+    fingertips (MuJoCo's soft friction needs a slip velocity; the contact forces
+    fell from 8.6 to 4.5 N in 2 s with the fingers still) and fell 0.3 s into the
+    transport. With the no-slip pass (robot_model/mjcf.py) it is carried and set
+    down where it was carried."""
     from control.engine import Engine
     from evaluation.trials import DEFAULT_OFFSET, PLACE_TOLERANCE_M, REST_TOLERANCE_M, trial_seed
     from sim_driver.driver import SimDriver
     from sim_driver.loopback import Loopback
 
     lb = Loopback(SimDriver(object="cellphone"), Engine())
-    trial = lb.reset(object="cellphone", seed=trial_seed(0, "cellphone", 0))
+    trial = lb.reset(object="cellphone", seed=trial_seed(0, "cellphone", 2))
     start = np.array(trial["true"]["pos"])
     reply = lb.run("pick_and_place", {"params": {"retries": 0}})
     assert reply["success"], f"{reply['stage']}: {reply['reason']}"

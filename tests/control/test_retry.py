@@ -51,12 +51,16 @@ def test_a_retry_backs_off_and_grasps_again_at_the_other_station(hammer):
 
 
 def test_a_grasp_that_closed_on_nothing_backs_off_without_digging_the_tips_in():
-    """The pen (9 mm) slips under the closing tips: "missed it", the hand on the table,
-    the fingers at 2.0 rad. Opening to the pre-shape there would drive the tips 5 cm
-    into the table; the back-off rises by the pre-shape's extra reach first."""
+    """Perceived 8 cm from where it is, the pen is not between the fingers: they
+    close on nothing to 2.0 rad (the grasp of taller objects, asked for here),
+    "missed it", the hand on the table. Opening to the pre-shape there would
+    drive the tips 5 cm into the table; the back-off rises by the pre-shape's
+    extra reach first."""
     pen = Loopback(SimDriver(object="pen"), Engine())
-    pen.reset(object="pen", seed=trial_seed(0, "pen", 0))
-    reply = pen.run("pick_and_place", {})
+    pen.reset(object="pen", seed=trial_seed(0, "pen", 0),
+              perception_error={"position_m": [0.08, 0.08], "orientation_deg": [0.0, 0.0]})
+    tall = {"push_on_contact": False, "final_inner": 2.0, "f_attract": 2.0}
+    reply = pen.run("pick_and_place", {"params": {"grasp": tall, "look_again": False}})
     att = reply["metrics"]["attempts"]
     assert att[0]["stage"] == "grasp" and "missed" in att[0]["reason"]
     assert len(att) == 2 and max(att[0]["backoff_max_strain_delta"]) < 300

@@ -36,9 +36,7 @@ def _one_trial(tmp: Path, name: str) -> dict:
 @pytest.mark.parametrize("name", [
     "hammer",
     "maglite",
-    pytest.param("pen", marks=pytest.mark.xfail(
-        strict=True, reason="known failure (issue 4): the fingertips cannot pinch the 9 mm pen on the table "
-                            "(tools/pinch_gap.py: resting on it they stay 16.5 mm apart), so it is not lifted")),
+    "pen",
 ])
 def test_pick_and_place_succeeds(name: str, tmp_path: Path) -> None:
     t = _one_trial(tmp_path, name)

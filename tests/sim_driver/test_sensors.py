@@ -142,7 +142,10 @@ def _press(inner: tuple[float, float, float], depth: float, seed: int = 6):
 
 
 def _fingers_on_table(d: SimDriver) -> set[str]:
-    return {c[0].split("/")[1] for c in contacts(d) if c[1] == "table" and c[0].startswith("hand/")}
+    """Fingers touching the table (MuJoCo orders a pair's geoms by type: the table's
+    box comes before a fingertip's mesh)."""
+    pairs = [(a, b) if b == "table" else (b, a) for a, b, _ in contacts(d) if "table" in (a, b)]
+    return {g.split("/")[1] for g, _ in pairs if g.startswith("hand/")}
 
 
 def _check_change_is_the_contact_torque(d: SimDriver, finger: int, change: float) -> None:
@@ -159,7 +162,7 @@ def test_fingertips_pressed_on_the_table_raise_their_strain() -> None:
     d, imp, ref, pressed = _press((0.3, 0.3, 0.3), depth=0.03)
     touching = _fingers_on_table(d)
     assert touching == set(FINGERS), f"all three fingertips on the table, got {touching}"
-    assert not any(c for c in contacts(d) if c[0].startswith(("hand/palm", "wam/")))
+    assert not any(c for c in contacts(d) if any(g.startswith(("hand/palm", "wam/")) for g in c[:2]))
     change = pressed - ref
     print(f"three fingertips pressed: strain change {change}")
     for i in range(3):
