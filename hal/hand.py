@@ -59,7 +59,8 @@ class HandGeometry:
     distal_offset: float = math.radians(42.0)  # fixed bend of the distal link
     #: the fingertip point (site ``hand/Fi/tip``, the controller's fingertip) sits
     #: this far off the link's axis toward the pad, on the middle of the link's end
-    #: face (GraspIt's mesh: the face spans 3.2 mm behind the axis to 10.7 mm in front)
+    #: face (GraspIt's mesh: at 57 mm the face spans 0.2 mm behind the axis to 7.7 mm
+    #: in front; the link is 14 mm thick where its chamfers start, at 55 mm)
     tip_offset: float = 0.00375
     mount_offset: float = 0.060  # wrist flange to the hand base
     palm_offset: float = 0.080  # hand base to the palm surface

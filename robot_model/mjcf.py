@@ -8,7 +8,8 @@ link frame through a ``<frame>``, so they read like Barrett's spec.
 Hand frame (site ``hand/palm``): origin at the palm surface centre, z out of
 the palm (the approach direction), x from F3 toward F1/F2. Each finger closes
 by turning its inner link from the palm plane (0 rad) toward +z; the distal
-link has a fixed 42 deg bend. The wrist F/T sensor is the site ``wam/ft`` at
+link has a fixed 42 deg bend and the shape of GraspIt's CAD-derived mesh
+(DISTAL_OUTLINE_MM, a convex mesh geom ``hand/Fi/tip``). The wrist F/T sensor is the site ``wam/ft`` at
 the flange, in the hand's base body, so it sees everything beyond the wrist.
 """
 
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hal.hand import HandGeometry
 from robot_model.description import BASE_HEIGHT, WAM7_BH280, RobotDescription
 
 FINGERS = ("F1", "F2", "F3")
@@ -136,7 +138,7 @@ DISTAL_OUTLINE_MM: tuple[tuple[float, float, float], ...] = (
 )
 
 
-def _distal_frame(g) -> tuple[np.ndarray, np.ndarray]:
+def _distal_frame(g: HandGeometry) -> tuple[np.ndarray, np.ndarray]:
     """Unit vectors, in the distal body's frame, along the distal link (toward the
     fingertip) and across it toward the pad (the side that closes on an object)."""
     off = g.distal_offset
@@ -144,7 +146,7 @@ def _distal_frame(g) -> tuple[np.ndarray, np.ndarray]:
             np.array([-math.sin(off), 0.0, math.cos(off)]))
 
 
-def distal_vertices(g) -> np.ndarray:
+def distal_vertices(g: HandGeometry) -> np.ndarray:
     """Vertices of the distal link's convex hull in the distal body's frame [m]
     (DISTAL_OUTLINE_MM, stretched along the link to ``distal_length``)."""
     u_dir, p_dir = _distal_frame(g)
