@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hal.hand import BH280_GEOMETRY, HandGeometry
+from hal.hand import BH280_GEOMETRY, BH280_RANGES, HandGeometry
 
 
 def fingertip_offset(inner: float, geom: HandGeometry = BH280_GEOMETRY) -> tuple[float, float]:
@@ -110,10 +110,10 @@ THIN_HEIGHT = 0.016  # m: about the fingertip's end face (14 mm across, GraspIt'
 THIN_ATTRACT = 6.0
 
 
-def flat_distal_inner(geom: HandGeometry = BH280_GEOMETRY) -> float:
-    """The inner angle at which the distal link (at 1/3 of it) lies parallel to the
-    palm [rad]: inner + offset + inner/3 = pi."""
-    return (math.pi - geom.distal_offset) * 3.0 / 4.0
+def flat_distal_inner(geom: HandGeometry = BH280_GEOMETRY, coupling: float = BH280_RANGES.coupling) -> float:
+    """The inner angle at which the distal link (at `coupling` of it, before a
+    breakaway) lies parallel to the palm [rad]: inner + offset + coupling * inner = pi."""
+    return (math.pi - geom.distal_offset) / (1.0 + coupling)
 
 
 def thin_object(perception: dict | None, height: float = THIN_HEIGHT) -> bool:
