@@ -48,6 +48,7 @@ class GraspParams:
     progress_rad: float = param(0.01, 0.001, 0.2, "progress that resets the blocked-finger watchdog [rad]")
     contact_strain: float = param(180.0, 20.0, 1500.0, "object contact: strain change from the landed reference [counts]")
     envelop_push: float = param(5.0, 0.0, 20.0, "F_t while enveloping [N]")
+    envelop_speed: float = param(1.0, 0.05, 2.5, "finger speed of the envelop's close [rad/s]. A blocked finger pushes with what its servo's lead (20 N m/rad) builds before OWD's stall rule (no progress for 6 cycles, about 0.1 s) stops the motor: at finger_speed's 0.4 rad/s that is 0.8 N m, never the TorqueSwitch's 1.2 N m breakaway nor envelop_torque, so the distal links stalled on a cellphone's edge instead of curling over it; 1.0 builds envelop_torque (in-process, tools/batch_trials.py: cellphone trials 0-15 15/16, 14 at the first attempt; hammer 44, 65, 72, 87, 10-17 12/12, 11 at the first attempt, against 12/12, 7 at 0.4; RESULTS.md, session 13)")
     envelop_torque: float = param(1.8, 0.1, 1.8, "finger torque while enveloping [N m]")
     envelop_pair_scale: float = param(1.0, 0.2, 1.0, "F1's and F2's envelop torque relative to F3's (with pair_torque_scale on top where it applies); 1/(2 cos spread) balances the pair's push along F3's axis against F3's")
     strain_limit: float = param(1500.0, 50.0, 2000.0, "abort above this strain change [counts]")
@@ -145,7 +146,7 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
                     phase = "envelop"
                     f_t = p.envelop_push
                     goal = np.full(3, p.final_inner + 0.3)
-                    cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, _envelop_torques(p, pair))
+                    cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.envelop_speed, _envelop_torques(p, pair))
                 t_phase = state.robot.t
             else:
                 moving = [i for i in range(3) if p.push_on_contact or not stopped[i]]
@@ -161,7 +162,7 @@ def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
                                 phase = "envelop"
                                 f_t = p.envelop_push
                                 goal = np.full(3, p.final_inner + 0.3)
-                                cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.finger_speed, _envelop_torques(p, pair))
+                                cmd = finger_cmd(np.minimum(goal, 2.4), spread, p.envelop_speed, _envelop_torques(p, pair))
                             t_phase = state.robot.t
                         else:
                             return Outcome(False, "grasp", "fingers closed without touching the object (missed it)",

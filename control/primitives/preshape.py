@@ -108,6 +108,12 @@ THIN_HEIGHT = 0.016  # m: about the fingertip's end face (14 mm across, GraspIt'
 #: F_t of a thin object's grasp [N] (GraspParams.f_attract is 2): the cellphone,
 #: trials 0-5 in-process, 5/6 held against 3/6 at 2 N (tools/batch_trials.py)
 THIN_ATTRACT = 6.0
+#: the hold's squeeze_advance for a thin object [rad] (LiftParams' is 0.25): the
+#: pen pinched between flat end faces is squeezed out when the fingers are driven
+#: on past the pinch (F3 from 1.77 to 2.01 rad as the lift begins, its face tilting
+#: up); in-process, pen trials 0-14 and 17: 16/16 placed against 10/16 (RESULTS.md,
+#: session 13)
+THIN_SQUEEZE = 0.03
 
 
 def flat_distal_inner(geom: HandGeometry = BH280_GEOMETRY, coupling: float = BH280_RANGES.coupling) -> float:
@@ -122,7 +128,8 @@ def thin_object(perception: dict | None, height: float = THIN_HEIGHT) -> bool:
     it unless pressed down. Its grasp (sequence._grasp_choice) closes only until
     the distal links lie flat (flat_distal_inner), keeps each finger pushing
     after contact and presses the fingertips onto the surface harder
-    (THIN_ATTRACT)."""
+    (THIN_ATTRACT); the lift and the transport hold it where it was pinched
+    (THIN_SQUEEZE)."""
     if perception is None:
         return False
     return bool(2 * float(np.asarray(perception["extent"], float)[2]) < height)

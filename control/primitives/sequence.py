@@ -26,6 +26,7 @@ from control.primitives.grasping import GraspParams, governor, grasping
 from control.primitives.landing import LandParams, landing
 from control.primitives.preshape import (
     THIN_ATTRACT,
+    THIN_SQUEEZE,
     auto_grasp_mode,
     choose_preshape,
     fingertip_offset,
@@ -230,12 +231,25 @@ def _grasp_choice(ctx: Context, p: PickPlaceParams, g: GraspParams, given: dict)
     return g
 
 
+def _hold_choice(ctx: Context, per: dict, raw: dict) -> dict:
+    """The lift's and the transport's squeeze_advance: THIN_SQUEEZE for a thin object
+    where the request's lift or transport map does not set it."""
+    if not thin_object(ctx.perception):
+        return per
+    out = dict(per)
+    for name in ("lift", "transport"):
+        if "squeeze_advance" not in ((raw or {}).get(name) or {}):
+            out[name] = dataclasses.replace(per[name], squeeze_advance=THIN_SQUEEZE)
+    return out
+
+
 def pick_and_place(ctx: Context, raw: dict) -> Prim:
     p, per = stage_params(raw)
     _need_perception(ctx)
     state = yield Action()
     metrics: dict = ctx.progress  # kept in the reply if the goal ends early
     metrics["stages"] = {}
+    per = _hold_choice(ctx, per, raw)
     grasp_p = _grasp_choice(ctx, p, per["grasp"], (raw or {}).get("grasp") or {})
     metrics["grasp_mode"] = grasp_p.mode
     stages = [

@@ -43,3 +43,24 @@ def test_bad_stage_params_name_the_field(raw, where):
 def test_a_whole_float_is_a_count():
     p, per = stage_params({"retries": 2.0, "grasp": {"waypoints": 8.0}})
     assert p.retries == 2 and isinstance(p.retries, int) and per["grasp"].waypoints == 8
+
+
+class _Ctx:
+    def __init__(self, height: float) -> None:  # a perceived box this high [m]
+        self.perception = {"extent": [0.07, 0.0045, height / 2]}
+
+
+def test_a_thin_object_is_held_where_it_was_pinched():
+    """A thin object's lift and transport do not drive the fingers on past the
+    pinch (THIN_SQUEEZE), unless the request says otherwise; others keep 0.25."""
+    from control.primitives.preshape import THIN_SQUEEZE
+    from control.primitives.sequence import _hold_choice
+
+    raw = {"transport": {"squeeze_advance": 0.1}}
+    _, per = stage_params(raw)
+    thin = _hold_choice(_Ctx(0.009), per, raw)
+    assert thin["lift"].squeeze_advance == THIN_SQUEEZE
+    assert thin["transport"].squeeze_advance == 0.1  # asked for
+    thick = _hold_choice(_Ctx(0.02), per, raw)
+    assert thick["lift"].squeeze_advance == 0.25
+    assert per["lift"].squeeze_advance == 0.25  # the parsed map itself is not changed
