@@ -176,7 +176,7 @@ class PickPlaceParams:
     destination: tuple = param((0.0, 0.0, 0.0), -2.0, 2.0, "palm position to carry to; all zero = offset", size=3)
     offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "carry by this when destination is zero [m]", size=3)
     lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")
-    retries: int = param(1, 0, 3, "after a grasp that missed or a lift that feels no payload (the wrist check: the object is not in the hand), put the hand back down, open, back off and try again from the launch this many times; a retry centres the hand elsewhere, from a fresh perceived pose when look_again gets one (else the same): at the centre of mass after a station off a protruding part (LaunchParams.avoid_protrusions), else at the station rule's (LaunchParams.station) (an addition to the paper, whose Table 1 counts one attempt: the reply's `attempts` says how many were made; where the perceived shape offers one station only, the retry starts from the same place, the object having maybe moved)")
+    retries: int = param(1, 0, 3, "after a landing that turned the palm past max_tilt_deg or found no surface (a fingertip on the object: hammer 43, 62, 97 at c58bf1c), a grasp that missed or a lift that feels no payload (the wrist check: the object is not in the hand), put the hand back down, open, back off and try again from the launch this many times; after a landing, from the same station with the fresh look's pose; else a retry centres the hand elsewhere, from a fresh perceived pose when look_again gets one (else the same): at the centre of mass after a station off a protruding part (LaunchParams.avoid_protrusions), else at the station rule's (LaunchParams.station) (an addition to the paper, whose Table 1 counts one attempt: the reply's `attempts` says how many were made; where the perceived shape offers one station only, the retry starts from the same place, the object having maybe moved)")
     backoff_force: float = param(6.0, 1.0, 30.0, "the retry's put-down stops at this change of the wrist force [N] (something still held touched down)")
     backoff_strain: float = param(300.0, 20.0, 1500.0, "and at this strain change [counts]; the back-off fails above the grasp's strain limit")
     backoff_clearance: float = param(0.01, 0.0, 0.05, "the fingertips of the opened pre-shape stay this far above where the grasp had them [m]: the hand rises by the pre-shape's extra reach before it opens")
@@ -286,8 +286,12 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
             if looked:
                 metrics["attempts"][-1]["perceived_pos"] = np.asarray(ctx.perception["pos"]).tolist()
         # the other station: the centre of mass after one moved off a protruding part,
-        # else the station rule (LaunchParams.station)
-        if ctx.memory.get("station_cleared"):
+        # else the station rule (LaunchParams.station); after a landing that failed, the
+        # same station (the landing, not the station, went wrong: the fresh look's
+        # pose is another launch)
+        if name == "land":
+            pass
+        elif ctx.memory.get("station_cleared"):
             lp = dataclasses.replace(lp, avoid_protrusions=False)
         else:
             lp = dataclasses.replace(lp, station=not lp.station)
@@ -339,10 +343,13 @@ def _attempt(ctx: Context, stages: list, metrics: dict, state):  # noqa: ANN001,
 
 
 def _retryable(stage: str, out: Outcome) -> bool:
-    """A failure that leaves the object on the table and the hand free: a grasp that
-    closed on nothing, a lift that feels no payload. Not a limit, a fault or a timeout."""
+    """A failure that leaves the object on the table and the hand free: a landing
+    that turned the palm too far or found no surface, a grasp that closed on
+    nothing, a lift that feels no payload. Not a limit, a fault or a timeout."""
     if stage == "grasp":
         return "missed" in out.reason or "closed on nothing" in out.reason
+    if stage == "land":  # a fingertip landed on the object, and the palm turned about it
+        return out.reason.startswith(("palm tilted", "no contact of all fingers"))
     return stage == "lift" and out.reason.startswith("object not held")
 
 

@@ -64,3 +64,19 @@ def test_a_thin_object_is_held_where_it_was_pinched():
     thick = _hold_choice(_Ctx(0.02), per, raw)
     assert thick["lift"].squeeze_advance == 0.25
     assert per["lift"].squeeze_advance == 0.25  # the parsed map itself is not changed
+
+
+@pytest.mark.parametrize("stage, reason, again", [
+    ("land", "palm tilted 35 deg from the surface", True),
+    ("land", "no contact of all fingers within 0.15 m of travel", True),
+    ("land", "strain above limit (800 counts)", False),
+    ("grasp", "fingers closed without touching the object (missed it)", True),
+    ("grasp", "timeout after 25 s", False),
+    ("lift", "object not held: wrist feels 0.02 N of 5.89 N expected", True),
+    ("release", "object lost before the release", False),
+])
+def test_which_failures_are_tried_again(stage, reason, again):
+    from control.engine import Outcome
+    from control.primitives.sequence import _retryable
+
+    assert _retryable(stage, Outcome(False, stage, reason, {})) is again
