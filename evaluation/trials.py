@@ -56,6 +56,9 @@ class TrialResult:
     #: what the lift checked the hold by (the last attempt's): "wrist" (the payload's weight),
     #: "nothing" (an object too light to weigh: the claim is unchecked), None (no lift)
     hold_checked_by: str | None = None
+    #: how each attempt of the pick and place ended ("done", or "stage: reason"), the
+    #: last one the trial's own; empty for a primitive that reports no attempts
+    attempt_stages: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -126,4 +129,11 @@ def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0,
         attempts=max(1, len(m.get("attempts", []) or [None])),
         torque_scale_min=float(m.get("torque_scale_min", 1.0)),
         hold_checked_by=stages.get("lift", {}).get("hold_checked_by"),
+        attempt_stages=[_attempt_stage(a) for a in m.get("attempts", []) or [] if isinstance(a, dict)],
     )
+
+
+def _attempt_stage(a: dict) -> str:
+    """One attempt's end, as pick_and_place's metrics record it."""
+    stage, reason = str(a.get("stage", "?")), str(a.get("reason", "") or "")
+    return f"{stage}: {reason}" if reason else stage

@@ -52,6 +52,9 @@ def test_report_has_every_field_and_the_baseline(one_worker):
         for k in ("stage", "reason", "max_strain", "max_wrist_force_n", "lift_height_m",
                   "placement_error_m", "impact_speed_mps"):
             assert k in t
+        if not t["baseline"]:  # how each attempt ended, the last one the trial's own
+            assert t["attempt_stages"] and len(t["attempt_stages"]) == t["attempts"]
+            assert (t["attempt_stages"][-1] == "done") == t["claimed_success"]
         assert 0.01 <= t["perception_error_m"] <= 0.02 + 1e-9
         assert 5 - 1e-6 <= t["perception_error_deg"] <= 10 + 1e-6
 
