@@ -125,7 +125,7 @@ def flat_distal_inner(geom: HandGeometry = BH280_GEOMETRY, coupling: float = BH2
 def thin_object(perception: dict | None, height: float = THIN_HEIGHT) -> bool:
     """An object lower than the fingertip's end face (a cellphone, a pen): the
     fingertips meet it with their end faces, low on the table, and ride up over
-    it unless pressed down. Its grasp (sequence._grasp_choice) closes only until
+    it unless pressed down. Its grasp (sequence._thin_choice) closes only until
     the distal links lie flat (flat_distal_inner), keeps each finger pushing
     after contact and presses the fingertips onto the surface harder
     (THIN_ATTRACT); the lift and the transport hold it where it was pinched

@@ -216,30 +216,29 @@ def stage_params(raw: dict) -> tuple[PickPlaceParams, dict]:
 
 
 def _grasp_choice(ctx: Context, p: PickPlaceParams, g: GraspParams, given: dict) -> GraspParams:
-    """The grasp's mode and push_on_contact: as asked, or with grasp_mode auto chosen
-    from the perceived shape where the request's grasp map does not set them."""
+    """The grasp's mode: as asked, or with grasp_mode auto chosen from the perceived
+    shape where the request's grasp map does not set it."""
     if p.grasp_mode != "auto":
         return dataclasses.replace(g, mode=p.grasp_mode)
     if "mode" not in given:
         g = dataclasses.replace(g, mode=auto_grasp_mode(ctx.perception))
-    if thin_object(ctx.perception):
-        # fingertips with flat end faces (GraspIt's distal link, robot_model.mjcf)
-        # ride up over an object lower than the face: close only until the distal
-        # links lie flat, keep pushing after contact, press the tips on the table
-        thin = {"push_on_contact": True, "final_inner": flat_distal_inner(), "f_attract": THIN_ATTRACT}
-        g = dataclasses.replace(g, **{k: v for k, v in thin.items() if k not in given})
     return g
 
 
-def _hold_choice(ctx: Context, per: dict, raw: dict) -> dict:
-    """The lift's and the transport's squeeze_advance: THIN_SQUEEZE for a thin object
-    where the request's lift or transport map does not set it."""
+def _thin_choice(ctx: Context, per: dict, raw: dict) -> dict:
+    """A thin object's stage parameters, where the request's stage maps do not set
+    them. Fingertips with flat end faces (GraspIt's distal link, robot_model.mjcf)
+    ride up over an object lower than the face: close only until the distal links
+    lie flat, keep pushing after contact, press the tips on the table; then hold it
+    where it was pinched (THIN_SQUEEZE)."""
     if not thin_object(ctx.perception):
         return per
+    thin = {"grasp": {"push_on_contact": True, "final_inner": flat_distal_inner(), "f_attract": THIN_ATTRACT},
+            "lift": {"squeeze_advance": THIN_SQUEEZE}, "transport": {"squeeze_advance": THIN_SQUEEZE}}
     out = dict(per)
-    for name in ("lift", "transport"):
-        if "squeeze_advance" not in ((raw or {}).get(name) or {}):
-            out[name] = dataclasses.replace(per[name], squeeze_advance=THIN_SQUEEZE)
+    for name, values in thin.items():
+        given = (raw or {}).get(name) or {}
+        out[name] = dataclasses.replace(per[name], **{k: v for k, v in values.items() if k not in given})
     return out
 
 
@@ -249,7 +248,7 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
     state = yield Action()
     metrics: dict = ctx.progress  # kept in the reply if the goal ends early
     metrics["stages"] = {}
-    per = _hold_choice(ctx, per, raw)
+    per = _thin_choice(ctx, per, raw)
     grasp_p = _grasp_choice(ctx, p, per["grasp"], (raw or {}).get("grasp") or {})
     metrics["grasp_mode"] = grasp_p.mode
     stages = [
@@ -289,12 +288,11 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
         # else the station rule (LaunchParams.station); after a landing that failed, the
         # same station (the landing, not the station, went wrong: the fresh look's
         # pose is another launch)
-        if name == "land":
-            pass
-        elif ctx.memory.get("station_cleared"):
-            lp = dataclasses.replace(lp, avoid_protrusions=False)
-        else:
-            lp = dataclasses.replace(lp, station=not lp.station)
+        if name != "land":
+            if ctx.memory.get("station_cleared"):
+                lp = dataclasses.replace(lp, avoid_protrusions=False)
+            else:
+                lp = dataclasses.replace(lp, station=not lp.station)
         per = dict(per, launch=lp)
         stages[0] = ("launch", lambda s, lp=per["launch"]: launching(ctx, lp, s))
 

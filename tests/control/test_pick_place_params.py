@@ -51,18 +51,21 @@ class _Ctx:
 
 
 def test_a_thin_object_is_held_where_it_was_pinched():
-    """A thin object's lift and transport do not drive the fingers on past the
-    pinch (THIN_SQUEEZE), unless the request says otherwise; others keep 0.25."""
-    from control.primitives.preshape import THIN_SQUEEZE
-    from control.primitives.sequence import _hold_choice
+    """A thin object's grasp closes to the flat-distal angle and pushes on, and its
+    lift and transport do not drive the fingers on past the pinch (THIN_SQUEEZE),
+    unless the request says otherwise; others keep their defaults."""
+    from control.primitives.preshape import THIN_ATTRACT, THIN_SQUEEZE, flat_distal_inner
+    from control.primitives.sequence import _thin_choice
 
-    raw = {"transport": {"squeeze_advance": 0.1}}
+    raw = {"transport": {"squeeze_advance": 0.1}, "grasp": {"f_attract": 3.0}}
     _, per = stage_params(raw)
-    thin = _hold_choice(_Ctx(0.009), per, raw)
+    thin = _thin_choice(_Ctx(0.009), per, raw)
     assert thin["lift"].squeeze_advance == THIN_SQUEEZE
     assert thin["transport"].squeeze_advance == 0.1  # asked for
-    thick = _hold_choice(_Ctx(0.02), per, raw)
-    assert thick["lift"].squeeze_advance == 0.25
+    assert thin["grasp"].final_inner == flat_distal_inner() and thin["grasp"].push_on_contact
+    assert thin["grasp"].f_attract == 3.0 != THIN_ATTRACT  # asked for
+    thick = _thin_choice(_Ctx(0.02), per, raw)
+    assert thick["lift"].squeeze_advance == 0.25 and thick["grasp"].final_inner == 2.0
     assert per["lift"].squeeze_advance == 0.25  # the parsed map itself is not changed
 
 
