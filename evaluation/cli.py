@@ -45,7 +45,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="success against perception error 0..3 cm / 0..15 deg (with the baseline)")
     p.add_argument("--resume", metavar="REPORT",
                    help="keep the trials of this earlier --json report (same seed, perception error and "
-                        "--baseline) and run only the missing ones, e.g. after Ctrl-C or to go from 50 to 100")
+                        "--params) and run only the missing ones, e.g. after Ctrl-C, to go from 50 to 100, "
+                        "or with --baseline to add the baseline's column")
     p.add_argument("--sweep-levels", default="0,0.5,1,1.5,2,2.5,3",
                    help="position error levels [cm] of the sweep; orientation = 5 deg per cm")
 

@@ -5,8 +5,11 @@ can be extended to 100. The trials already in the report are kept as they are
 and only the missing ones run, which gives the same report as one run would,
 because a trial depends only on (seed, object, index, baseline) and the code.
 So the report must have been made with the same seed, perception error and
-trial kind, and every kept trial's seed must be the one the plan gives it;
-anything else is refused with the field that differs. The commits of both runs
+parameters, and every kept trial's seed must be the one the plan gives it;
+anything else is refused with the field that differs. `--baseline` may differ:
+a report made without it gets the baseline column beside its trials (only the
+baseline's trials run), and a baseline's trials that this run does not plan are
+left out. The commits of both runs
 are recorded (`evaluation.report.commit`): trials made by other code are named, not silently mixed in.
 """
 
@@ -20,7 +23,7 @@ from typing import Any
 from evaluation.trials import TrialResult, TrialSpec
 
 #: config fields that must match for the kept trials to belong to this run
-MUST_MATCH = ("seed", "perception_error", "baseline", "params")
+MUST_MATCH = ("seed", "perception_error", "params")
 
 
 class ResumeError(ValueError):

@@ -108,11 +108,13 @@ THIN_HEIGHT = 0.016  # m: about the fingertip's end face (14 mm across, GraspIt'
 #: F_t of a thin object's grasp [N] (GraspParams.f_attract is 2): the cellphone,
 #: trials 0-5 in-process, 5/6 held against 3/6 at 2 N (tools/batch_trials.py)
 THIN_ATTRACT = 6.0
-#: the hold's squeeze_advance for a thin object [rad] (LiftParams' is 0.25): the
-#: pen pinched between flat end faces is squeezed out when the fingers are driven
-#: on past the pinch (F3 from 1.77 to 2.01 rad as the lift begins, its face tilting
-#: up); in-process, pen trials 0-14 and 17: 16/16 placed against 10/16 (RESULTS.md,
-#: session 13)
+#: the hold's squeeze_advance for a thin or a light object [rad] (LiftParams' is
+#: 0.25): the pen pinched between flat end faces is squeezed out when the fingers
+#: are driven on past the pinch (F3 from 1.77 to 2.01 rad as the lift begins, its
+#: face tilting up); in-process, pen trials 0-14 and 17: 16/16 placed against 10/16
+#: (RESULTS.md, session 13). A light object (sequence._object_choice) is held by
+#: the pinch alone and pushed about by a squeeze: the marker (15 g), in-process
+#: trials 0-99, 100/100 placed against 98/100 (RESULTS.md, session 14)
 THIN_SQUEEZE = 0.03
 
 
@@ -125,7 +127,7 @@ def flat_distal_inner(geom: HandGeometry = BH280_GEOMETRY, coupling: float = BH2
 def thin_object(perception: dict | None, height: float = THIN_HEIGHT) -> bool:
     """An object lower than the fingertip's end face (a cellphone, a pen): the
     fingertips meet it with their end faces, low on the table, and ride up over
-    it unless pressed down. Its grasp (sequence._thin_choice) closes only until
+    it unless pressed down. Its grasp (sequence._object_choice) closes only until
     the distal links lie flat (flat_distal_inner), keeps each finger pushing
     after contact and presses the fingertips onto the surface harder
     (THIN_ATTRACT); the lift and the transport hold it where it was pinched

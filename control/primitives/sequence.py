@@ -35,7 +35,7 @@ from control.primitives.preshape import (
     thin_object,
 )
 from control.primitives.release import ReleaseParams, releasing
-from control.primitives.transport import LiftParams, TransportParams, lifting, transporting
+from control.primitives.transport import LiftParams, TransportParams, expected_weight, lifting, transporting
 
 
 @dataclass(frozen=True)
@@ -225,18 +225,25 @@ def _grasp_choice(ctx: Context, p: PickPlaceParams, g: GraspParams, given: dict)
     return g
 
 
-def _thin_choice(ctx: Context, per: dict, raw: dict) -> dict:
-    """A thin object's stage parameters, where the request's stage maps do not set
-    them. Fingertips with flat end faces (GraspIt's distal link, robot_model.mjcf)
-    ride up over an object lower than the face: close only until the distal links
-    lie flat, keep pushing after contact, press the tips on the table; then hold it
-    where it was pinched (THIN_SQUEEZE)."""
-    if not thin_object(ctx.perception):
-        return per
-    thin = {"grasp": {"push_on_contact": True, "final_inner": flat_distal_inner(), "f_attract": THIN_ATTRACT},
-            "lift": {"squeeze_advance": THIN_SQUEEZE}, "transport": {"squeeze_advance": THIN_SQUEEZE}}
+def _object_choice(ctx: Context, per: dict, raw: dict) -> dict:
+    """The stage parameters that follow from the perceived object, where the
+    request's stage maps do not set them. A thin object: fingertips with flat end
+    faces (GraspIt's distal link, robot_model.mjcf) ride up over an object lower
+    than the face, so close only until the distal links lie flat, keep pushing
+    after contact, press the tips on the table. A thin or a light one (weighing
+    less than the lift's min_payload_n, what the wrist can tell): hold it where it
+    was pinched (THIN_SQUEEZE), since driving the fingers on past the pinch only
+    pushes it about."""
+    thin = thin_object(ctx.perception)
+    weight = expected_weight(ctx)
+    light = weight is not None and weight < per["lift"].min_payload_n
+    choice: dict[str, dict] = {}
+    if thin:
+        choice["grasp"] = {"push_on_contact": True, "final_inner": flat_distal_inner(), "f_attract": THIN_ATTRACT}
+    if thin or light:
+        choice["lift"] = choice["transport"] = {"squeeze_advance": THIN_SQUEEZE}
     out = dict(per)
-    for name, values in thin.items():
+    for name, values in choice.items():
         given = (raw or {}).get(name) or {}
         out[name] = dataclasses.replace(per[name], **{k: v for k, v in values.items() if k not in given})
     return out
@@ -248,7 +255,7 @@ def pick_and_place(ctx: Context, raw: dict) -> Prim:
     state = yield Action()
     metrics: dict = ctx.progress  # kept in the reply if the goal ends early
     metrics["stages"] = {}
-    per = _thin_choice(ctx, per, raw)
+    per = _object_choice(ctx, per, raw)
     grasp_p = _grasp_choice(ctx, p, per["grasp"], (raw or {}).get("grasp") or {})
     metrics["grasp_mode"] = grasp_p.mode
     stages = [

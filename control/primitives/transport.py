@@ -88,7 +88,7 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
     lifted = float(np.dot(robot.palm_pose().pos - start, n))
     metrics: dict = {"lift_height_m": lifted, "hold_checked_by": "nothing"}
     f_free = ctx.memory.get("f_free")
-    expected = _expected_weight(ctx)
+    expected = expected_weight(ctx)
     if f_free is not None:
         payload = float(np.dot(fw - f_free, np.array([0, 0, 1.0])))  # the arm holds it up
         metrics["payload_n"] = payload
@@ -106,13 +106,14 @@ def payload_support(ctx: Context) -> PayloadSupport:
     """The payload support of this sequence (made by the lift, used until the release)."""
     sup = ctx.memory.get("support")
     if sup is None:
-        expected = _expected_weight(ctx)
+        expected = expected_weight(ctx)
         cap = 1.5 * expected + 1.0 if expected is not None else 15.0
         sup = ctx.memory["support"] = PayloadSupport(ctx.dt, ctx.memory.get("f_free"), cap)
     return sup
 
 
-def _expected_weight(ctx: Context) -> float | None:
+def expected_weight(ctx: Context) -> float | None:
+    """The perceived object's weight [N] (its spec's mass), None when unknown."""
     spec = (ctx.perception or {}).get("mass")
     return None if spec is None else float(spec) * G
 

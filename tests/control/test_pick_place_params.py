@@ -46,8 +46,8 @@ def test_a_whole_float_is_a_count():
 
 
 class _Ctx:
-    def __init__(self, height: float) -> None:  # a perceived box this high [m]
-        self.perception = {"extent": [0.07, 0.0045, height / 2]}
+    def __init__(self, height: float, mass: float | None = 0.1) -> None:  # a perceived box this high [m]
+        self.perception = {"extent": [0.07, 0.0045, height / 2], "mass": mass}
 
 
 def test_a_thin_object_is_held_where_it_was_pinched():
@@ -55,18 +55,36 @@ def test_a_thin_object_is_held_where_it_was_pinched():
     lift and transport do not drive the fingers on past the pinch (THIN_SQUEEZE),
     unless the request says otherwise; others keep their defaults."""
     from control.primitives.preshape import THIN_ATTRACT, THIN_SQUEEZE, flat_distal_inner
-    from control.primitives.sequence import _thin_choice
+    from control.primitives.sequence import _object_choice
 
     raw = {"transport": {"squeeze_advance": 0.1}, "grasp": {"f_attract": 3.0}}
     _, per = stage_params(raw)
-    thin = _thin_choice(_Ctx(0.009), per, raw)
+    thin = _object_choice(_Ctx(0.009), per, raw)
     assert thin["lift"].squeeze_advance == THIN_SQUEEZE
     assert thin["transport"].squeeze_advance == 0.1  # asked for
     assert thin["grasp"].final_inner == flat_distal_inner() and thin["grasp"].push_on_contact
     assert thin["grasp"].f_attract == 3.0 != THIN_ATTRACT  # asked for
-    thick = _thin_choice(_Ctx(0.02), per, raw)
+    thick = _object_choice(_Ctx(0.02), per, raw)
     assert thick["lift"].squeeze_advance == 0.25 and thick["grasp"].final_inner == 2.0
     assert per["lift"].squeeze_advance == 0.25  # the parsed map itself is not changed
+
+
+@pytest.mark.parametrize("mass, squeeze", [(0.015, "thin"), (0.1, 0.25), (None, 0.25)])
+def test_a_light_object_is_held_where_it_was_pinched(mass, squeeze):
+    """An object the wrist cannot weigh (under the lift's min_payload_n, 0.5 N:
+    the marker's 15 g) gets the thin object's hold but keeps the grasp of its
+    shape; a heavier one, or one of unknown mass, keeps the defaults."""
+    from control.primitives.preshape import THIN_SQUEEZE
+    from control.primitives.sequence import _object_choice
+
+    _, per = stage_params({})
+    out = _object_choice(_Ctx(0.02, mass), per, {})
+    want = THIN_SQUEEZE if squeeze == "thin" else squeeze
+    assert out["lift"].squeeze_advance == out["transport"].squeeze_advance == want
+    assert out["grasp"] == per["grasp"]  # not thin: its grasp is unchanged
+    raw = {"lift": {"min_payload_n": 0.1}}  # a wrist that can weigh 15 g
+    out = _object_choice(_Ctx(0.02, 0.015), stage_params(raw)[1], raw)
+    assert out["lift"].squeeze_advance == 0.25
 
 
 @pytest.mark.parametrize("stage, reason, again", [
