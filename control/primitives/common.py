@@ -204,7 +204,7 @@ def _scaled(cmd: HandCommand, scale: float) -> HandCommand:
     return HandCommand(mode=cmd.mode, value=cmd.value, max_velocity=cmd.max_velocity, max_torque=tq)
 
 
-def _held(cmd: HandCommand, state: StateMsg) -> HandCommand:
+def held_where_stalled(cmd: HandCommand, state: StateMsg) -> HandCommand:
     """`cmd` with every finger the hand reports STALLED kept where its motor is: a
     stalled puck has stopped its move and holds, and its old goal sent again would
     start the move again."""
@@ -242,7 +242,7 @@ def governed(gen: Prim, gov: StrainGovernor, stage: str) -> Prim:
             if sent < 1.0:
                 hand = _scaled(hand, sent)
         elif last is not None and state is not None and abs(gov.scale - sent) > 0.02:
-            last = _held(last, state)
+            last = held_where_stalled(last, state)
             sent = gov.scale
             hand = _scaled(last, sent)
         state = yield action if hand is action.hand else dataclasses.replace(action, hand=hand)

@@ -14,6 +14,7 @@ from control.primitives.common import (
     PayloadSupport,
     Prim,
     finger_cmd,
+    held_where_stalled,
     hold_for,
     move_to_pose,
 )
@@ -44,6 +45,7 @@ class TransportParams:
     squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag")
     accel: float = param(0.3, 0.0, 10.0, "ramp the transport's speed up at this rate [m/s^2] (0 = at once; see LiftParams.accel)")
+    restart_stalled: bool = param(False, doc="send the hold's goals to a finger that stalled on the object since (True: the puck starts the move again and pushes on, building its servo lead into the object: the Maglite's trial 96, F3's clutch broke away and its gauge went past the strain limit as the transport began; False: it holds where it stalled, common.held_where_stalled)")
 
 
 def squeeze(state, torque: float, advance: float = 0.25, grasp_motor: np.ndarray | None = None,  # noqa: ANN001, ANN201
@@ -130,8 +132,10 @@ def transporting(ctx: Context, p: TransportParams, state) -> Prim:  # noqa: ANN0
     if not np.any(dest):
         dest = pose.pos + np.array(p.offset)
     ctx.memory["destination"] = dest.copy()
-    ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_motor"),
-                                                                                         ctx.memory.get("grasp_closed")),
+    hold = squeeze(state, p.hold_torque, p.squeeze_advance, ctx.memory.get("grasp_motor"), ctx.memory.get("grasp_closed"))
+    if not p.restart_stalled:
+        hold = held_where_stalled(hold, state)
+    ok = yield from move_to_pose(ctx, dest, pose.rot, speed=p.speed, hand=hold,
                                  timeout_s=np.linalg.norm(dest - pose.pos) / p.speed * 3 + 2, first=state,
                                  i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=payload_support(ctx),
                                  record="transport", accel=p.accel)

@@ -116,3 +116,30 @@ def test_the_hold_does_not_drive_on_a_finger_that_closed_all_the_way():
     assert np.asarray(cmd.value[:3]) == pytest.approx([2.0, 1.85, 2.0])
     assert np.asarray(squeeze(state, 1.5, 0.25, grasp_motor=np.array([2.0, 1.6, 2.0])).value[:3]) == \
         pytest.approx([2.25, 1.85, 2.25])  # without the mask: all driven on
+
+
+def test_the_transport_does_not_restart_a_finger_that_stalled_on_the_object():
+    """The lift's hold left F1 stalled on the object short of its goal; the
+    transport's hold, sent again as it was, would start F1's move again (OWD: a new
+    goal), and its servo lead would build into the object (the Maglite's trial 96:
+    F3 broke away, its gauge past the strain limit). held_where_stalled keeps it
+    where it stalled; the other fingers get the hold's goals."""
+    from control.primitives.common import held_where_stalled
+    from control.primitives.transport import TransportParams
+
+    assert TransportParams().restart_stalled is False
+    model = HandModel()
+    model.reset(np.array([1.5, 1.5, 1.5]), 0.0)
+    h = HandState(inner=np.array([1.5, 1.5, 1.5]), outer=np.array([0.5, 0.5, 0.5]), spread=0.0,
+                  status=(FingerStatus.STALLED, FingerStatus.REACHED, FingerStatus.REACHED, FingerStatus.REACHED),
+                  breakaway=(False, False, False))
+    state = type("S", (), {"robot": type("R", (), {"hand": h})()})()
+    hold = squeeze(state, 1.5, 0.25, grasp_motor=np.array([1.5, 1.5, 1.5]))
+    for i, m in enumerate(model.motors[:3]):  # the lift's hold: F1 stalled at 1.5, F2, F3 at their goals
+        m.mode, m.goal, m.setpoint = HandMode.POSITION, (1.5 if i == 0 else 1.75), 1.5
+        m.status = h.status[i]
+    model.command(held_where_stalled(hold, state))
+    assert model.motors[0].status == FingerStatus.STALLED and model.motors[0].goal == pytest.approx(1.5)
+    assert model.motors[1].goal == pytest.approx(1.75)
+    model.command(hold)  # sent again as it was: F1 moves again
+    assert model.motors[0].status == FingerStatus.MOVING and model.motors[0].goal == pytest.approx(1.75)
