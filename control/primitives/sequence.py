@@ -233,7 +233,9 @@ def _object_choice(ctx: Context, per: dict, raw: dict) -> dict:
     after contact, press the tips on the table. A thin or a light one (weighing
     less than the lift's min_payload_n, what the wrist can tell): hold it where it
     was pinched (THIN_SQUEEZE), since driving the fingers on past the pinch only
-    pushes it about."""
+    pushes it about, and let the transport send that hold again to the fingers
+    that stalled (restart_stalled: a push of THIN_SQUEEZE at most, which the
+    enveloped cellphone needs to stay in the hand)."""
     thin = thin_object(ctx.perception)
     weight = expected_weight(ctx)
     light = weight is not None and weight < per["lift"].min_payload_n
@@ -241,7 +243,8 @@ def _object_choice(ctx: Context, per: dict, raw: dict) -> dict:
     if thin:
         choice["grasp"] = {"push_on_contact": True, "final_inner": flat_distal_inner(), "f_attract": THIN_ATTRACT}
     if thin or light:
-        choice["lift"] = choice["transport"] = {"squeeze_advance": THIN_SQUEEZE}
+        choice["lift"] = {"squeeze_advance": THIN_SQUEEZE}
+        choice["transport"] = {"squeeze_advance": THIN_SQUEEZE, "restart_stalled": True}
     out = dict(per)
     for name, values in choice.items():
         given = (raw or {}).get(name) or {}

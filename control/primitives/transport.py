@@ -45,7 +45,7 @@ class TransportParams:
     squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag")
     accel: float = param(0.3, 0.0, 10.0, "ramp the transport's speed up at this rate [m/s^2] (0 = at once; see LiftParams.accel)")
-    restart_stalled: bool = param(False, doc="send the hold's goals to a finger that stalled on the object since (True: the puck starts the move again and pushes on, building its servo lead into the object: the Maglite's trial 96, F3's clutch broke away and its gauge went past the strain limit as the transport began; False: it holds where it stalled, common.held_where_stalled)")
+    restart_stalled: bool = param(False, doc="send the hold's goals again to a finger that stalled on the object since the lift (True: the puck starts the move again and pushes on, up to squeeze_advance past the grasp: the Maglite's trial 96 at c58bf1c, F3's servo lead built into the object, its clutch broke away and its gauge went past the strain limit as the transport began; False: it holds where it stalled, common.held_where_stalled). A thin or light object's pick and place sets it (sequence._object_choice): its hold goes only THIN_SQUEEZE past the grasp, and the cellphone, enveloped, needs that push to stay in the hand (71 % of 34 trials without it, through the service at 4eb19d1, against 97 %)")
 
 
 def squeeze(state, torque: float, advance: float = 0.25, grasp_motor: np.ndarray | None = None,  # noqa: ANN001, ANN201

@@ -62,10 +62,12 @@ def test_a_thin_object_is_held_where_it_was_pinched():
     thin = _object_choice(_Ctx(0.009), per, raw)
     assert thin["lift"].squeeze_advance == THIN_SQUEEZE
     assert thin["transport"].squeeze_advance == 0.1  # asked for
+    assert thin["transport"].restart_stalled  # its hold pushes again what stalled
     assert thin["grasp"].final_inner == flat_distal_inner() and thin["grasp"].push_on_contact
     assert thin["grasp"].f_attract == 3.0 != THIN_ATTRACT  # asked for
     thick = _object_choice(_Ctx(0.02), per, raw)
     assert thick["lift"].squeeze_advance == 0.25 and thick["grasp"].final_inner == 2.0
+    assert not thick["transport"].restart_stalled
     assert per["lift"].squeeze_advance == 0.25  # the parsed map itself is not changed
 
 
@@ -81,6 +83,7 @@ def test_a_light_object_is_held_where_it_was_pinched(mass, squeeze):
     out = _object_choice(_Ctx(0.02, mass), per, {})
     want = THIN_SQUEEZE if squeeze == "thin" else squeeze
     assert out["lift"].squeeze_advance == out["transport"].squeeze_advance == want
+    assert out["transport"].restart_stalled == (squeeze == "thin")
     assert out["grasp"] == per["grasp"]  # not thin: its grasp is unchanged
     raw = {"lift": {"min_payload_n": 0.1}}  # a wrist that can weigh 15 g
     out = _object_choice(_Ctx(0.02, 0.015), stage_params(raw)[1], raw)
