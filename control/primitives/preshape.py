@@ -114,7 +114,8 @@ THIN_ATTRACT = 6.0
 #: face tilting up); in-process, pen trials 0-14 and 17: 16/16 placed against 10/16
 #: (RESULTS.md, session 13). A light object (sequence._object_choice) is held by
 #: the pinch alone and pushed about by a squeeze: the marker (15 g), in-process
-#: trials 0-99, 100/100 placed against 98/100 (RESULTS.md, session 14)
+#: trials 0-99, 99/100 placed against 98/100; through the service 97 % against
+#: 96 % (RESULTS.md, session 14)
 THIN_SQUEEZE = 0.03
 
 
