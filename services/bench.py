@@ -1,4 +1,7 @@
-"""`grasp-hal bench loop`: the closed loop across processes, and a Zenoh floor.
+"""`grasp-hal bench loop` and `grasp-hal bench lockstep`: the closed loop across
+processes, each beside its floors measured in the same run.
+
+`bench loop`:
 
 The loop: a real stack (supervisor router, sim driver paced by the wall clock
 at `rate`, controller stepping the engine), the driver armed so every command
@@ -11,6 +14,15 @@ during the run shows in `mode_at_end`.
 
 The floor: in the same run, two bare processes in the same topology (peers
 through a router) ping-pong a state-sized message at the same rate.
+
+`bench lockstep`: one whole pick-and-place on the lockstep clock through the
+processes (the path `grasp-hal demo` and `grasp-hal eval` take), simulated
+seconds per wall second; beside it, in the same run, the same trial in one
+process without any transport (`run_in_process`: the Python and the physics
+alone, the physics timed on its own) and a back-to-back Zenoh ping-pong (each
+ping sent as its pong arrives, as a lockstep tick's state and command are).
+Lockstep is serial, so a tick costs at least the physics plus one round trip:
+`bounds` turns the floors into the best speed each would allow.
 
 Roles ``python -m services.bench ping|pong`` are the floor's processes.
 """
@@ -139,6 +151,152 @@ def bench_loop(
     return {"loop": loop, "zenoh_pingpong": floor}
 
 
+# ------------------------------------------------------------------ lockstep
+
+
+def run_lockstep(object_name: str, seed: int, child_mode: str = "peer", nice: int = 0,
+                 timeout: float = 600.0) -> dict[str, Any]:
+    """One pick-and-place on the lockstep clock through the processes."""
+    from services.client import Client
+    from services.supervisor import Supervisor, SupervisorConfig
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    cfg = SupervisorConfig(listen=(ep,), clock="lockstep", child_mode=child_mode, log_level="WARNING",
+                           driver_config={"object": object_name}, nice=nice)
+    sup = Supervisor(cfg)
+    try:
+        sup.start()
+        with Client([ep]) as c:
+            c.reset(object=object_name, seed=seed)
+            c.driver_status(reset_stats=True)
+            c.controller_status(reset_stats=True)
+            t0 = time.perf_counter()
+            reply = c.run("pick_and_place", timeout=timeout)
+            wall = time.perf_counter() - t0
+            st = c.driver_status()
+            cs = c.controller_status()
+    finally:
+        sup.stop()
+    sim_s = float(reply["duration_s"])
+    ticks = int(st["ticks"])
+    return {
+        "topology": f"driver and controller as {child_mode}s via a router",
+        "object": object_name,
+        "seed": seed,
+        "success": bool(reply.get("success")),
+        "stage": reply.get("stage"),
+        "simulated_s": round(sim_s, 3),
+        "wall_s": round(wall, 3),
+        "sim_s_per_wall_s": round(sim_s / wall, 3),
+        "ticks": ticks,
+        "wall_us_per_tick": round(wall / max(ticks, 1) * 1e6, 1),
+        "driver_tick_us": st["tick_us"],
+        "state_to_command_us": st["latency_us"],
+        "controller_step_us": cs["step_us"],
+        "lockstep_missed": st.get("lockstep_missed"),
+    }
+
+
+def run_in_process(object_name: str, seed: int, primitive: str = "pick_and_place") -> dict[str, Any]:
+    """The same trial in one process, in the service's lockstep order (`DriverCore.tick`
+    with the sim driver, the state encoded and decoded, `Engine.step`, the command
+    encoded and decoded), without any transport: the driver's side, the controller's
+    side and the physics (`mujoco.mj_step`, inside the driver's side) timed apart."""
+    import mujoco
+
+    from control.engine import Engine
+    from control.perception import parse_perception
+    from hal.messages import decode_command, decode_state, encode_command, encode_state
+    from services.driver_core import CoreConfig, DriverCore
+    from sim_driver import driver as sim_driver_module
+    from sim_driver.driver import SimDriver
+
+    d = SimDriver(object=object_name)
+    d.configure()
+    core = DriverCore(d, CoreConfig(clock="lockstep"))
+    engine = Engine()
+    trial = core.reset_trial(object=object_name, seed=seed)
+    engine.perception = parse_perception({k: trial[k] for k in ("perceived", "surface", "spec", "object")})
+    pc = time.perf_counter
+    physics = [0.0]
+    mj_step = mujoco.mj_step
+
+    def timed_step(m: Any, data: Any) -> None:
+        t = pc()
+        mj_step(m, data)
+        physics[0] += pc() - t
+
+    class _Mujoco:  # the sim driver's `mujoco`, its mj_step timed
+        def __getattr__(self, name: str) -> Any:
+            return timed_step if name == "mj_step" else getattr(mujoco, name)
+
+    driver_s = controller_s = 0.0
+    ticks = 0
+    sim_driver_module.mujoco = _Mujoco()  # type: ignore[assignment]
+    try:
+        state = core.tick(None, 0.0)
+        physics[0] = 0.0
+        goal = None
+        t_start = pc()
+        while True:
+            t0 = pc()
+            payload = encode_state(state)  # driver: publish
+            t1 = pc()
+            cmd = encode_command(engine.step(decode_state(payload)))  # controller
+            t2 = pc()
+            if goal is None:  # as the controller node does: start the goal, arm the driver
+                goal = engine.start(primitive, {})
+                core.arm()
+            state = core.tick(decode_command(cmd), 0.0)  # driver: apply, cycle, read, check
+            t3 = pc()
+            driver_s += (t1 - t0) + (t3 - t2)
+            controller_s += t2 - t1
+            ticks += 1
+            result = engine.result(goal)
+            if result is not None:
+                break
+        wall = pc() - t_start
+    finally:
+        sim_driver_module.mujoco = mujoco
+    return {
+        "object": object_name,
+        "seed": seed,
+        "primitive": primitive,
+        "success": bool(result["success"]),
+        "stage": result["stage"],
+        "simulated_s": round(result["duration_s"], 3),
+        "ticks": ticks,
+        "wall_s": round(wall, 3),
+        "sim_s_per_wall_s": round(result["duration_s"] / wall, 2),
+        "driver_us_per_tick": round(driver_s / ticks * 1e6, 1),
+        "controller_us_per_tick": round(controller_s / ticks * 1e6, 1),
+        "physics_us_per_tick": round(physics[0] / ticks * 1e6, 1),
+        "control_period_s": d.control_period,
+    }
+
+
+def bench_lockstep(object_name: str = "hammer", seed: int = 1, child_mode: str = "peer",
+                   nice: int = 0, pingpong_seconds: float = 10.0) -> dict[str, Any]:
+    """`grasp-hal bench lockstep`: the service's lockstep speed beside its floors."""
+    lock = run_lockstep(object_name, seed, child_mode, nice)
+    alone = run_in_process(object_name, seed)
+    floor = run_pingpong(0.0, pingpong_seconds, nice=nice)
+    period_us = alone["control_period_s"] * 1e6
+    rtt = (floor.get("rtt_us") or {}).get("p50")
+    bounds: dict[str, Any] = {
+        "target_sim_s_per_wall_s": 5.0,
+        "tick_budget_us_for_target": round(period_us / 5.0, 1),
+        "without_transport": alone["sim_s_per_wall_s"],
+    }
+    if rtt:
+        phys = alone["physics_us_per_tick"]
+        py = alone["driver_us_per_tick"] + alone["controller_us_per_tick"]
+        bounds["physics_and_round_trip_only"] = round(period_us / (phys + rtt), 2)
+        bounds["python_and_round_trip"] = round(period_us / (py + rtt), 2)
+    return {"lockstep": lock, "in_process": alone, "zenoh_pingpong_back_to_back": floor,
+            "bounds_sim_s_per_wall_s": bounds}
+
+
 # -------------------------------------------------------- ping/pong processes
 
 
@@ -187,23 +345,32 @@ def ping(connect: str, rate: float, seconds: float, size: int) -> int:
                 return 1
             time.sleep(0.05)
         time.sleep(0.3)
-        period = 1.0 / rate
-        n = int(rate * (seconds + 0.5))
+        # rate <= 0: back to back (the next ping as soon as its pong is in, for up
+        # to a second), as the lockstep clock exchanges state and command
+        back_to_back = rate <= 0
+        period = 1.0 if back_to_back else 1.0 / rate
         rtt: list[float] = []
         lost = 0
         pad = b"s" * max(0, size - 8)
-        nxt = time.perf_counter()
-        for i in range(n):
+        start = nxt = time.perf_counter()
+        warm_until, end = start + 0.5, start + 0.5 + seconds
+        i = 0
+        while True:
             got.clear()
             expect[0] = i
             arrived.clear()
             t0 = time.perf_counter()
+            if t0 >= end:
+                break
             pub.put(i.to_bytes(8, "little") + pad)
             if got.wait(period) and arrived:
-                if i >= int(rate * 0.5):  # after half a second of warm-up
+                if t0 >= warm_until:  # after half a second of warm-up
                     rtt.append(arrived[0] - t0)
-            elif i >= int(rate * 0.5):
+            elif t0 >= warm_until:
                 lost += 1
+            i += 1
+            if back_to_back:
+                continue
             nxt += period
             d = nxt - time.perf_counter()
             if d > 0:
@@ -212,9 +379,10 @@ def ping(connect: str, rate: float, seconds: float, size: int) -> int:
     print(
         json.dumps(
             {
-                "rate_hz": rate,
+                "rate_hz": rate if not back_to_back else "back to back",
                 "seconds": seconds,
                 "size": size,
+                "exchanges": len(rtt),
                 "lost": lost,
                 "topology": "two peers via a router (direct peer link by gossip)",
                 "rtt_us": summarize(rtt, 1e6),

@@ -263,9 +263,12 @@ def cmd_model(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from services.bench import bench_loop
+    from services.bench import bench_lockstep, bench_loop
 
-    result = bench_loop(args.rate, args.seconds, args.child_mode, args.nice)
+    if args.bench == "lockstep":
+        result = bench_lockstep(args.object, args.seed, args.child_mode, args.nice, args.pingpong_seconds)
+    else:
+        result = bench_loop(args.rate, args.seconds, args.child_mode, args.nice)
     _print(result)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2), encoding="utf-8")
@@ -465,6 +468,18 @@ def parser() -> argparse.ArgumentParser:
     )
     b.add_argument("--rate", type=float, default=500.0, metavar="HZ")
     b.add_argument("--seconds", type=float, default=10.0, metavar="S")
+    b.add_argument("--json", metavar="OUT", help="also write the result here")
+    b.add_argument("--child-mode", choices=["peer", "client"], default="peer")
+    b.add_argument("--nice", type=int, default=0, help="priority change of the processes")
+    b.set_defaults(fn=cmd_bench)
+    b = bsub.add_parser(
+        "lockstep",
+        help="a lockstep pick-and-place through the processes, beside the same trial in one "
+        "process and a back-to-back Zenoh ping-pong",
+    )
+    b.add_argument("--object", default="hammer")
+    b.add_argument("--seed", type=int, default=1)
+    b.add_argument("--pingpong-seconds", type=float, default=10.0, metavar="S")
     b.add_argument("--json", metavar="OUT", help="also write the result here")
     b.add_argument("--child-mode", choices=["peer", "client"], default="peer")
     b.add_argument("--nice", type=int, default=0, help="priority change of the processes")

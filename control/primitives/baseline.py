@@ -20,7 +20,14 @@ import numpy as np
 from control.engine import Action, Context, Outcome
 from control.params import param, parse
 from control.perception import cross_section
-from control.primitives.common import Prim, all_settled, finger_cmd, measure_free_force, move_to_pose
+from control.primitives.common import (
+    Prim,
+    all_settled,
+    finger_cmd,
+    measure_free_force,
+    move_to_pose,
+    strain_spanned,
+)
 from control.primitives.preshape import Preshape, choose_preshape, fingertip_offset, launch_pose
 from control.primitives.sequence import _need_perception
 from control.primitives.transport import LiftParams, lifting
@@ -68,6 +75,13 @@ def _section(per: dict) -> tuple[float, float]:
 def baseline_pick_and_place(ctx: Context, raw: dict) -> Prim:
     p = parse(BaselineParams, raw)
     _need_perception(ctx)
+    # the baseline closes by position and watches no gauge; its fingers' strain is
+    # measured all the same (from where they were at the start, in free air), so its
+    # column's `max_strain` and strain-limit breaches compare with ours
+    return (yield from strain_spanned(_baseline(ctx, p)))
+
+
+def _baseline(ctx: Context, p: BaselineParams) -> Prim:
     state = yield Action()
     per = ctx.perception
     assert per is not None

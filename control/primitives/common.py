@@ -125,6 +125,38 @@ class StrainWatch:
         return d
 
 
+def strain_spanned(body: Prim, n_ref: int = 10) -> Prim:
+    """Run the primitive `body` and put in its outcome's `max_strain_delta` the largest
+    change of each finger's strain from the mean of its first `n_ref` states (the
+    fingers as the primitive found them), for a primitive that watches no gauge
+    itself (the geometric baseline): what the fingers felt is measured either way.
+    Only measured: no limit, no fault check, nothing the body sees changes."""
+    acc: list[np.ndarray] = []
+    ref: np.ndarray | None = None
+    span = np.zeros(3)
+    try:
+        action = next(body)
+        while True:
+            state = yield action
+            s = np.array(state.robot.strain.raw, dtype=float)
+            if ref is None:
+                acc.append(s)
+                if len(acc) >= n_ref:
+                    ref = np.mean(acc, axis=0)
+            else:
+                span = np.maximum(span, np.abs(s - ref))
+            try:
+                action = body.send(state)
+            except StopIteration as stop:
+                outcome: Outcome = stop.value
+                break
+    finally:
+        body.close()
+    metrics = dict(outcome.metrics)
+    metrics["max_strain_delta"] = np.maximum(metrics.get("max_strain_delta", [0.0] * 3), span).tolist()
+    return Outcome(outcome.success, outcome.stage, outcome.reason, metrics)
+
+
 def halted(state: StateMsg, outcome: Outcome, scale: float = 1.0) -> Generator[Action, StateMsg, Outcome]:
     """End a primitive at a limit: the arm still and every finger motor held where it
     is (HandCommand.hold, the fingers' torque limits times `scale`), not left driving
