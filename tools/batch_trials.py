@@ -2,7 +2,9 @@
 
     python tools/batch_trials.py OBJ[,OBJ..] [--modes pinch,envelop] [--n 5] [--start 0] [--seed 0]
 
-For quick experiments while tuning; the evaluation of record is `grasp-hal eval`
+For quick experiments while tuning: the Loopback runs each trial on the driver
+process's own core in the service's order, so a trial here is the service's
+(the same seed gives the same reply); the evaluation of record is `grasp-hal eval`
 through the service. The truth is read only here, to score, never by the controller."""
 import argparse, json, time
 import numpy as np

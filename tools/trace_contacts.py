@@ -27,9 +27,7 @@ sp = np.array(tr["surface"]["point"]) + np.array(ROBOT_BASE)  # world frame
 below = d.table.height_at(sp[0], sp[1]) - sp[2]
 print("true", np.round(tr["true"]["pos"], 3), "perceived", np.round(tr["perceived"]["pos"], 3),
       f"perceived surface {np.degrees(np.arccos(n[2])):.1f} deg off, {below * 100:.1f} cm below the table (under the object)")
-d.activate()
-lb.tick()
-g = lb.engine.start("pick_and_place", {"params": params})
+g = lb.start("pick_and_place", {"params": params})
 t0, last = d.time(), -1
 while d.time() - t0 < 60:
     lb.tick()

@@ -27,9 +27,7 @@ lb = Loopback(SimDriver(object=obj), Engine())
 tr = lb.reset(object=obj, seed=trial_seed(0, obj, idx))
 d, m = lb.driver, lb.driver.model
 z0 = np.array(tr["true"]["pos"])
-d.activate()
-lb.tick()
-g = lb.engine.start("pick_and_place", {"params": params})
+g = lb.start("pick_and_place", {"params": params})
 t0 = d.time()
 palm = m.site("hand/palm").id
 tips = [m.geom(f"hand/F{i}/tip").id for i in (1, 2, 3)]

@@ -11,9 +11,7 @@ from sim_driver.loopback import Loopback
 
 
 def _run_until_grasping(lb: Loopback, s: float) -> str:
-    lb.driver.activate()
-    lb.tick()
-    goal = lb.engine.start("pick_and_place", {})
+    goal = lb.start("pick_and_place")
     t_grasp = None
     while lb.driver.time() < 30.0:
         lb.tick()
@@ -31,7 +29,7 @@ def test_an_aborted_pick_and_place_keeps_its_metrics_and_the_grasps_strain() -> 
     lb.reset(object="maglite", seed=trial_seed(0, "maglite", 1))
     goal = _run_until_grasping(lb, 1.0)
     watch = lb.engine._goal.ctx.watches
-    lb.driver.deactivate()  # the driver leaves ACTIVE (as a tripped limit puts it in HOLD)
+    lb.hold("test")  # the driver leaves ACTIVE (as a tripped limit puts it in HOLD)
     for _ in range(3):
         lb.tick()
     r = lb.engine.result(goal)

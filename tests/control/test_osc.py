@@ -96,7 +96,7 @@ def test_hand_velocity_screw_is_tracked_within_5_percent(xdot):
     drv = SimDriver()
     lb = Loopback(drv, Engine({"screw": _constant_screw(xdot, 1.2)}))
     samples = []
-    lb.driver.activate()
+    lb.arm()
     lb.tick()
     goal = lb.engine.start("screw", {})
     site = drv.model.site("hand/palm").id

@@ -18,7 +18,7 @@ def test_transport_keeps_to_its_speed_and_stops_at_the_destination(speed):
     lb = Loopback(SimDriver(object="pipe"), Engine())
     lb.reset(object="pipe", seed=0)
     d = lb.driver
-    d.activate()
+    lb.arm()
     lb.tick()
     offset = np.array([0.0, 0.20, 0.0])
     start = d.data.site("hand/palm").xpos.copy()  # the robot's own palm: not the object's truth
@@ -46,7 +46,7 @@ def test_transport_ramps_its_speed_up_and_records_its_series():
     lb = Loopback(SimDriver(object="pipe"), Engine())
     lb.reset(object="pipe", seed=0)
     d = lb.driver
-    d.activate()
+    lb.arm()
     lb.tick()
     start = d.data.site("hand/palm").xpos.copy()
     accel = 0.25
