@@ -75,8 +75,15 @@ def run_loop(
     try:
         sup.start()
         with Client([ep]) as c:
+            rearmed = 0
             c.arm()
             time.sleep(0.5)
+            # a watchdog HOLD while the processes warm up (a stall of the loaded machine)
+            # would leave the whole window held, its missed cycles 0: arm again first
+            while c.driver_status()["mode"] != "active" and rearmed < 3:
+                rearmed += 1
+                c.arm()
+                time.sleep(0.5)
             c.driver_status(reset_stats=True)
             c.controller_status(reset_stats=True)
             time.sleep(seconds)
@@ -95,6 +102,8 @@ def run_loop(
         "cycles": ticks,
         "expected_cycles": int(round(rate * seconds)),
         "active_cycles": active,
+        "active_pct": round(100.0 * active / max(ticks, 1), 2),
+        "rearmed_before_window": rearmed,
         "missed_cycles": int(st["missed"]),
         "missed_pct": round(100.0 * st["missed"] / max(active, 1), 3),
         "overruns": int(st["overruns"]),
