@@ -76,6 +76,11 @@ class ControllerNodeConfig:
         arm_timeout_s: how long to wait for the driver to arm [s].
         supervised: exit when the parent supervisor disappears.
         nice: scheduling priority change at start (negative: more CPU; needs privileges).
+        clock: the driver's clock (``realtime`` or ``lockstep``). On the lockstep
+            clock a primitive's "look again" is awaited in the tick, before its
+            command goes out: the driver, waiting for that command, answers at the
+            state the look was asked at, so a trial does not depend on which of the
+            two messages arrives first.
         zenoh: how to join the network.
     """
 
@@ -86,6 +91,7 @@ class ControllerNodeConfig:
     arm_timeout_s: float = 2.0
     supervised: bool = False
     nice: int = 0
+    clock: str = "realtime"
     zenoh: ZenohConfig = field(
         default_factory=lambda: ZenohConfig(
             mode="peer", listen=("tcp/127.0.0.1:0",), connect=(DEFAULT_ENDPOINT,)
@@ -94,6 +100,8 @@ class ControllerNodeConfig:
 
     def __post_init__(self) -> None:
         Keys(self.robot)
+        if self.clock not in ("realtime", "lockstep"):
+            raise ValueError(f"clock: expected 'realtime' or 'lockstep', got {self.clock!r}")
         if not isinstance(self.primitives, str) or ":" not in self.primitives:
             raise ValueError(f"primitives: expected 'module:ATTRIBUTE', got {self.primitives!r}")
         for name, lo, hi in (
@@ -400,14 +408,21 @@ class ControllerNode:
 
     def _look_again(self, goal_id: str, look: int, seq: int) -> None:
         """A primitive asks for a fresh look at state `seq`. From the tick: the query goes
-        out now, at the command's priority and before it (in lockstep the driver, which
-        waits for that command, then looks at that very state); the answer is awaited in
-        a thread."""
+        out now, at the command's priority and before it. On the lockstep clock the
+        answer is awaited here, in the tick, before the command goes out: the query
+        travels through the router, the command straight to the driver, and a command
+        that overtook the query let the driver step on and look ticks late (31 ticks
+        once in 700 trials; the retried trial then took another course). The driver
+        waits for the command meanwhile and serves the query at that state. In real
+        time the answer is awaited in a thread (the robot does not wait)."""
         try:
             replies = self.session.get(self.keys.perceive, payload=msgpack.packb({"at_seq": seq}), timeout=1.0,
                                        priority=zenoh.Priority.REAL_TIME, express=True)
         except Exception as exc:
             log.warning("look again: %s", exc)
+            return
+        if self.config.clock == "lockstep":
+            self._take_look(replies, goal_id, look, seq)
             return
         t = threading.Thread(target=self._take_look, args=(replies, goal_id, look, seq), daemon=True, name="look")
         t.start()

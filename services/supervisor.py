@@ -174,6 +174,7 @@ class SupervisorConfig:
             driver_lost_ms=100.0 if self.clock == "realtime" else 2000.0,
             supervised=True,
             nice=self.nice,
+            clock=self.clock,
             zenoh=self.child_zenoh("controller"),
         )
 
