@@ -207,25 +207,21 @@ def run_lockstep(object_name: str, seed: int, child_mode: str = "peer", nice: in
 
 
 def run_in_process(object_name: str, seed: int, primitive: str = "pick_and_place") -> dict[str, Any]:
-    """The same trial in one process, in the service's lockstep order (`DriverCore.tick`
-    with the sim driver, the state encoded and decoded, `Engine.step`, the command
-    encoded and decoded), without any transport: the driver's side, the controller's
-    side and the physics (`mujoco.mj_step`, inside the driver's side) timed apart."""
+    """The same trial in one process, on the service's lockstep path without any
+    transport (`sim_driver.loopback.Loopback`: the driver's `DriverCore`, the messages
+    encoded and decoded, `Engine.step`, in the processes' order): the driver's side
+    (publish, apply), the controller's side (answer) and the physics
+    (`mujoco.mj_step`, inside the driver's side) timed apart, every period after the
+    one that starts the goal."""
     import mujoco
 
     from control.engine import Engine
-    from control.perception import parse_perception
-    from hal.messages import decode_command, decode_state, encode_command, encode_state
-    from services.driver_core import CoreConfig, DriverCore
     from sim_driver import driver as sim_driver_module
     from sim_driver.driver import SimDriver
+    from sim_driver.loopback import Loopback
 
-    d = SimDriver(object=object_name)
-    d.configure()
-    core = DriverCore(d, CoreConfig(clock="lockstep"))
-    engine = Engine()
-    trial = core.reset_trial(object=object_name, seed=seed)
-    engine.perception = parse_perception({k: trial[k] for k in ("perceived", "surface", "spec", "object")})
+    lb = Loopback(SimDriver(object=object_name), Engine())
+    lb.reset(object=object_name, seed=seed)
     pc = time.perf_counter
     physics = [0.0]
     mj_step = mujoco.mj_step
@@ -241,29 +237,21 @@ def run_in_process(object_name: str, seed: int, primitive: str = "pick_and_place
 
     driver_s = controller_s = 0.0
     ticks = 0
+    goal = lb.start(primitive)
     sim_driver_module.mujoco = _Mujoco()  # type: ignore[assignment]
     try:
-        state = core.tick(None, 0.0)
-        physics[0] = 0.0
-        goal = None
         t_start = pc()
-        while True:
+        while (result := lb.engine.result(goal)) is None:
             t0 = pc()
-            payload = encode_state(state)  # driver: publish
+            payload = lb.publish()
             t1 = pc()
-            cmd = encode_command(engine.step(decode_state(payload)))  # controller
+            cmd = lb.answer(payload)
             t2 = pc()
-            if goal is None:  # as the controller node does: start the goal, arm the driver
-                goal = engine.start(primitive, {})
-                core.arm()
-            state = core.tick(decode_command(cmd), 0.0)  # driver: apply, cycle, read, check
+            lb.apply(cmd)
             t3 = pc()
             driver_s += (t1 - t0) + (t3 - t2)
             controller_s += t2 - t1
             ticks += 1
-            result = engine.result(goal)
-            if result is not None:
-                break
         wall = pc() - t_start
     finally:
         sim_driver_module.mujoco = mujoco
@@ -280,7 +268,7 @@ def run_in_process(object_name: str, seed: int, primitive: str = "pick_and_place
         "driver_us_per_tick": round(driver_s / ticks * 1e6, 1),
         "controller_us_per_tick": round(controller_s / ticks * 1e6, 1),
         "physics_us_per_tick": round(physics[0] / ticks * 1e6, 1),
-        "control_period_s": d.control_period,
+        "control_period_s": lb.driver.control_period,
     }
 
 

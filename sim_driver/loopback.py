@@ -51,29 +51,41 @@ class Loopback:
         """The driver's `hold` request (ACTIVE -> HOLD), as a tripped limit does."""
         return self.core.hold(reason)
 
-    def state(self) -> StateMsg:
-        """The newest state, as the controller decodes it."""
+    # one lockstep period in its three parts, as the processes split it (the
+    # benchmark `services.bench.run_in_process` times them apart)
+
+    def publish(self) -> bytes:
+        """The driver's side: the newest state, encoded."""
         if self._state is None:
             self._state = self.core.tick(None, 0.0)  # the driver publishes before any command
-        return decode_state(encode_state(self._state))
+        return encode_state(self._state)
 
-    def _command(self) -> bytes:
-        return encode_command(self.engine.step(self.state()))
+    def answer(self, payload: bytes) -> bytes:
+        """The controller's side: decode the state, step the engine, encode the command."""
+        return encode_command(self.engine.step(decode_state(payload)))
+
+    def apply(self, command: bytes) -> None:
+        """The driver's side: decode the command, apply it through the limits, step."""
+        self._state = self.core.tick(decode_command(command), 0.0)
+
+    def state(self) -> StateMsg:
+        """The newest state, as the controller decodes it."""
+        return decode_state(self.publish())
 
     def tick(self) -> None:
         """One lockstep period: the controller answers the newest state, the driver applies
         the command (through its limits) and steps."""
-        self._state = self.core.tick(decode_command(self._command()), 0.0)
+        self.apply(self.answer(self.publish()))
 
     def start(self, name: str, request: dict[str, Any] | None = None) -> str:
         """Start a goal as the controller node does (its id): the goal is picked up
         while the newest state is answered, and an IDLE driver is armed before that
         answer reaches it; then that period runs."""
-        cmd = self._command()
+        cmd = self.answer(self.publish())
         goal: str = self.engine.start(name, request or {})
         if self.core.mode != Mode.ACTIVE:
             self.core.arm()
-        self._state = self.core.tick(decode_command(cmd), 0.0)
+        self.apply(cmd)
         return goal
 
     def run(self, name: str, request: dict[str, Any] | None = None, max_s: float = 120.0) -> dict[str, Any]:
