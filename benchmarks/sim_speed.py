@@ -27,9 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from hal.arm import ArmCommand  # noqa: E402
-from hal.hand import HandCommand, HandMode  # noqa: E402
-from sim_driver.driver import READY_HAND, SimDriver  # noqa: E402
+from grasp_hal.hal.arm import ArmCommand  # noqa: E402
+from grasp_hal.hal.hand import HandCommand, HandMode  # noqa: E402
+from grasp_hal.sim_driver.driver import READY_HAND, SimDriver  # noqa: E402
 
 
 def _one_core() -> str:

@@ -37,8 +37,8 @@ def run(object_name: str, trials: int, seed: int, workers: list[int]) -> dict[st
     with tempfile.TemporaryDirectory() as tmp:
         for k in workers:
             out = Path(tmp) / f"w{k}.json"
-            cmd = [sys.executable, "-m", "services.cli", "eval", "--object", object_name, "--trials", str(trials),
-                   "--seed", str(seed), "--workers", str(k), "--json", str(out)]
+            cmd = [sys.executable, "-m", "grasp_hal", "eval", "--object", object_name,
+                   "--trials", str(trials), "--seed", str(seed), "--workers", str(k), "--json", str(out)]
             proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
             if proc.returncode != 0 or not out.exists():
                 rows.append({"workers": k, "error": proc.stderr[-1500:]})

@@ -25,7 +25,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from services.bench import run_in_process  # noqa: E402
+from grasp_hal.services.bench import run_in_process  # noqa: E402
 
 
 def run(object_name: str, seed: int, primitive: str = "pick_and_place") -> dict[str, Any]:

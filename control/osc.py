@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.linalg import _umath_linalg
 
-from control import _fast
-from control.robot import RobotModel
-from hal.arm import WAM7_LIMITS, WAM7_WORKING_VELOCITY
+from grasp_hal.control import _fast
+from grasp_hal.hal.arm import WAM7_LIMITS, WAM7_WORKING_VELOCITY
+from grasp_hal.robot_model.dynamics import RobotModel
 
 
 @dataclass

@@ -1,4 +1,5 @@
-"""`grasp-hal eval`: randomized repeatability trials through the running service."""
+"""`grasp-hal eval` (randomized repeatability trials through the running service)
+and `grasp-hal replay` (a recording printed or plotted)."""
 
 from __future__ import annotations
 
@@ -6,18 +7,19 @@ import argparse
 import dataclasses
 import json
 import os
+import signal
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-from evaluation import resume
-from evaluation.report import build_report, commit, markdown
-from evaluation.runner import PAPER_ERROR, Progress, discover, plan, run_all
-from evaluation.trials import split_of
-from services.configs import add_latency_arguments, latency_flags
-from services.latency import DEFAULT_COMMAND_LATENCY
+from grasp_hal.evaluation import resume
+from grasp_hal.evaluation.report import build_report, commit, markdown
+from grasp_hal.evaluation.runner import PAPER_ERROR, Progress, discover, plan, run_all
+from grasp_hal.evaluation.trials import split_of
+from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
+from grasp_hal.services.configs import add_latency_arguments, latency_flags
 
 LIBRARY_DEFAULT = ["maglite", "screwdriver", "hammer"]  # the paper's Table 1
 
@@ -78,7 +80,7 @@ def parse_error(args: argparse.Namespace) -> dict[str, Any]:
         err["surface_height_m"] = [0.0, float(args.surface_error)]
     if args.surface_tilt_error:
         err["surface_tilt_deg"] = [0.0, float(args.surface_tilt_error)]
-    from sim_driver.driver import PerceptionError
+    from grasp_hal.sim_driver.driver import PerceptionError
 
     try:  # refused here, not at every trial's reset once the robots are up
         PerceptionError.from_dict(err)
@@ -88,7 +90,7 @@ def parse_error(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def objects_of(args: argparse.Namespace) -> list[tuple[str, Any]]:
-    from sim_driver.objects import get_object, load_object_file
+    from grasp_hal.sim_driver.objects import get_object, load_object_file
 
     out: list[tuple[str, Any]] = []
     for name in args.object or ([] if args.object_file else LIBRARY_DEFAULT):
@@ -100,7 +102,7 @@ def objects_of(args: argparse.Namespace) -> list[tuple[str, Any]]:
 
 
 def main(args: argparse.Namespace) -> int:
-    from services.client import Client
+    from grasp_hal.services.client import Client
 
     if args.trials < 1 or args.workers < 1:
         print("eval: --trials and --workers must be >= 1", file=sys.stderr)
@@ -113,9 +115,9 @@ def main(args: argparse.Namespace) -> int:
         return 2
     params = None
     if args.params:
-        from control.params import ParamError
-        from control.primitives.sequence import stage_params
-        from services.configs import ConfigError, load_json_arg
+        from grasp_hal.control.params import ParamError
+        from grasp_hal.control.primitives.sequence import stage_params
+        from grasp_hal.services.configs import ConfigError, load_json_arg
 
         try:  # refused here, with the field named, not at every trial
             params = load_json_arg(args.params, "--params")
@@ -210,7 +212,7 @@ def main(args: argparse.Namespace) -> int:
     if not specs:
         results = []  # everything was in the resumed report
     elif args.in_process:
-        from evaluation.in_process import run_all_in_process
+        from grasp_hal.evaluation.in_process import run_all_in_process
 
         config["robots"], config["in_process"] = [], True
         t0 = time.monotonic()
@@ -221,7 +223,7 @@ def main(args: argparse.Namespace) -> int:
     elif args.connect:
         results = run(args.connect, 1)
     else:
-        from evaluation.stacks import Stacks
+        from grasp_hal.evaluation.stacks import Stacks
 
         log = None if args.verbose else str(Path(args.json).with_suffix(".log") if args.json else
                                             Path(tempfile.gettempdir()) / f"grasp-hal-eval-{os.getpid()}.log")
@@ -271,15 +273,62 @@ def sweep_of(report: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_plots(report: dict[str, Any], folder: Path, args: argparse.Namespace) -> None:
-    from evaluation.plots import grasp_plot, landing_plot, success_bars
+    from grasp_hal.evaluation.plots import grasp_plot, landing_plot, success_bars
 
     folder.mkdir(parents=True, exist_ok=True)
     success_bars(report, folder / "success.png")
     if "sweep" in report:
-        from evaluation.plots import sweep_plot
+        from grasp_hal.evaluation.plots import sweep_plot
 
         sweep_plot(report["sweep"], folder / "sweep.png")
     series = report.get("series")
     if series:
         landing_plot(series, folder / "landing.png")
         grasp_plot(series, folder / "grasping.png")
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    def handler(signum: int, _frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    # Ctrl-C or a kill keeps the trials done (evaluation.runner): installed explicitly,
+    # since a shell starting the run in the background hands it SIGINT ignored
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return main(args)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from grasp_hal.services.recorder import read
+
+    if not Path(args.file).is_file():
+        print(f"grasp-hal replay: {args.file}: no such file", file=sys.stderr)
+        return 2
+    topics = read(args.file)
+    summary: dict[str, Any] = {}
+    for topic, msgs in topics.items():
+        t = [m[0] for m in msgs]
+        rate = (len(t) - 1) / ((t[-1] - t[0]) * 1e-9) if len(t) > 1 and t[-1] > t[0] else None
+        summary[topic] = {"messages": len(msgs), "rate_hz": rate}
+    events = [m for _, m in topics.get("events", [])]
+    print(json.dumps({"file": args.file, "topics": summary, "events": events if args.events else len(events)},
+                     indent=2, allow_nan=False, default=str))
+    if args.plot:
+        from grasp_hal.evaluation.plots import replay_plot
+
+        out = replay_plot(topics, Path(args.plot))
+        print(f"grasp-hal replay: wrote {out}", file=sys.stderr)
+    return 0
+
+
+def add_commands(sub: Any) -> None:
+    """`eval` and `replay`, added to the `grasp-hal` sub-parsers `sub`."""
+    p = sub.add_parser("eval", help="randomized repeatability trials through the service (Table 1)")
+    add_arguments(p)
+    p.set_defaults(fn=cmd_eval)
+
+    p = sub.add_parser("replay", help="print (or plot) an MCAP recording")
+    p.add_argument("file")
+    p.add_argument("--plot", metavar="FILE.png", help="plot joint positions, strains and wrist force")
+    p.add_argument("--events", action="store_true", help="print every primitive event")
+    p.set_defaults(fn=cmd_replay)

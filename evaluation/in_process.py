@@ -11,8 +11,8 @@ from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-from evaluation.runner import Progress
-from evaluation.trials import TrialResult, TrialSpec, run_trial
+from grasp_hal.evaluation.runner import Progress
+from grasp_hal.evaluation.trials import TrialResult, TrialSpec, run_trial
 
 _LB: dict[str, Any] = {}
 
@@ -21,10 +21,10 @@ class LoopbackClient:
     """The few `services.client.Client` calls `run_trial` makes, on a Loopback."""
 
     def __init__(self, command_latency: float, latency_jitter: float) -> None:
-        from control.engine import Engine
-        from services.driver_core import CoreConfig
-        from sim_driver.driver import SimDriver
-        from sim_driver.loopback import Loopback
+        from grasp_hal.control.engine import Engine
+        from grasp_hal.runtime.driver_core import CoreConfig
+        from grasp_hal.services.loopback import Loopback
+        from grasp_hal.sim_driver.driver import SimDriver
 
         self.lb = Loopback(SimDriver(), Engine(), CoreConfig(
             clock="lockstep", command_latency=command_latency, latency_jitter=latency_jitter))

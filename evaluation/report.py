@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from evaluation.stats import wilson_ci
-from evaluation.trials import TrialResult
+from grasp_hal.evaluation.stats import wilson_ci
+from grasp_hal.evaluation.trials import TrialResult
 
 STRAIN_LIMIT = 1500.0  # counts from the landed reference: the grasp's strain_limit default
 

@@ -20,7 +20,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from evaluation.trials import TrialResult, TrialSpec
+from grasp_hal.evaluation.trials import TrialResult, TrialSpec
 
 #: config fields that must match for the kept trials to belong to this run
 MUST_MATCH = ("seed", "perception_error", "params", "command_latency", "latency_jitter")

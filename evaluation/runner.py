@@ -15,8 +15,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from evaluation.trials import TrialAbandoned, TrialResult, TrialSpec, run_trial, trial_seed
-from services.client import ServiceError, Unreachable
+from grasp_hal.evaluation.trials import TrialAbandoned, TrialResult, TrialSpec, run_trial, trial_seed
+from grasp_hal.services.client import ServiceError, Unreachable
 
 PAPER_ERROR = {"position_m": [0.01, 0.02], "orientation_deg": [5.0, 10.0]}
 

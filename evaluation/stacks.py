@@ -35,7 +35,7 @@ class Stacks:
 
     def __enter__(self) -> Stacks:
         for i, robot in enumerate(self.robots):
-            cmd = [sys.executable, "-m", "services.cli", "launch", "--driver", "sim", "--robot", robot,
+            cmd = [sys.executable, "-m", "grasp_hal", "launch", "--driver", "sim", "--robot", robot,
                    "--clock", self.clock, *self.extra]
             if i == 0:
                 cmd += ["--listen", self.endpoint]

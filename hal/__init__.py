@@ -5,6 +5,6 @@ strain gauges, which the real hand reports as raw 12-bit counts and so do we.
 Nothing in this package imports Zenoh or MuJoCo.
 """
 
-from hal.errors import ConfigurationError, HalError, LimitError, MessageError, NotActiveError
+from .errors import ConfigurationError, HalError, LimitError, MessageError, NotActiveError
 
 __all__ = ["ConfigurationError", "HalError", "LimitError", "MessageError", "NotActiveError"]

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hal._values import FloatArray, frozen_vector, trusted
+from ._values import FloatArray, frozen_vector, trusted
 
 N_JOINTS = 7
 

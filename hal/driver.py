@@ -13,11 +13,11 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
-from hal.arm import Arm, ArmState
-from hal.errors import ConfigurationError, NotActiveError
-from hal.force_torque import ForceTorqueSensor, Wrench
-from hal.hand import Hand, HandState
-from hal.strain import StrainGauges, StrainReading
+from .arm import Arm, ArmState
+from .errors import ConfigurationError, NotActiveError
+from .force_torque import ForceTorqueSensor, Wrench
+from .hand import Hand, HandState
+from .strain import StrainGauges, StrainReading
 
 
 class Lifecycle(Enum):
@@ -124,8 +124,8 @@ class Driver(abc.ABC):
 #: Driver name -> "module:Class". Imported lazily so that choosing `barrett`
 #: never loads MuJoCo and choosing `sim` never needs a CAN bus.
 DRIVERS: dict[str, str] = {
-    "sim": "sim_driver.driver:SimDriver",
-    "barrett": "drivers.barrett.driver:BarrettDriver",
+    "sim": "grasp_hal.sim_driver.driver:SimDriver",
+    "barrett": "grasp_hal.drivers.barrett.driver:BarrettDriver",
 }
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass
 
-from hal._values import FloatArray, frozen_vector, trusted
+from ._values import FloatArray, frozen_vector, trusted
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from hal._values import FloatArray, frozen_vector, trusted
+from ._values import FloatArray, frozen_vector, trusted
 
 FINGERS = ("F1", "F2", "F3")
 MOTORS = ("F1", "F2", "F3", "SPREAD")

@@ -17,13 +17,13 @@ from typing import Any
 import msgpack
 import numpy as np
 
-from hal._values import trusted
-from hal.arm import N_JOINTS, ArmCommand, ArmState
-from hal.driver import RobotState
-from hal.errors import MessageError
-from hal.force_torque import Wrench
-from hal.hand import N_FINGERS, N_MOTORS, FingerStatus, HandCommand, HandMode, HandState
-from hal.strain import RAW_MAX, RAW_MIN, StrainReading
+from ._values import trusted
+from .arm import N_JOINTS, ArmCommand, ArmState
+from .driver import RobotState
+from .errors import MessageError
+from .force_torque import Wrench
+from .hand import N_FINGERS, N_MOTORS, FingerStatus, HandCommand, HandMode, HandState
+from .strain import RAW_MAX, RAW_MIN, StrainReading
 
 SCHEMA_VERSION = 1
 #: Largest joint velocity a command's `dq` may carry [rad/s]: 4x the driver's trip.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass
 
-from hal._values import trusted
+from ._values import trusted
 
 RAW_MIN = 0
 RAW_MAX = 4095

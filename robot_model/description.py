@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hal.arm import WAM7_LIMITS, JointLimits
-from hal.hand import BH280_GEOMETRY, BH280_RANGES, HandGeometry, HandRanges
+from grasp_hal.hal.arm import WAM7_LIMITS, JointLimits
+from grasp_hal.hal.hand import BH280_GEOMETRY, BH280_RANGES, HandGeometry, HandRanges
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hal.hand import HandGeometry
-from robot_model.description import BASE_HEIGHT, WAM7_BH280, RobotDescription
+from grasp_hal.hal.hand import HandGeometry
+from grasp_hal.robot_model.description import BASE_HEIGHT, WAM7_BH280, RobotDescription
 
 FINGERS = ("F1", "F2", "F3")
 ARM_JOINTS = tuple(f"wam/j{i}" for i in range(1, 8))

@@ -20,7 +20,7 @@ from xml.sax.saxutils import quoteattr
 import mujoco
 import numpy as np
 
-from robot_model.mjcf import robot_mjcf
+from grasp_hal.robot_model.mjcf import robot_mjcf
 
 
 def _rpy(quat: np.ndarray) -> tuple[float, float, float]:

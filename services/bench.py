@@ -24,7 +24,7 @@ ping sent as its pong arrives, as a lockstep tick's state and command are).
 Lockstep is serial, so a tick costs at least the physics plus one round trip:
 `bounds` turns the floors into the best speed each would allow.
 
-Roles ``python -m services.bench ping|pong`` are the floor's processes.
+Roles ``python -m grasp_hal.services.bench ping|pong`` are the floor's processes.
 """
 
 from __future__ import annotations
@@ -39,8 +39,8 @@ import threading
 import time
 from typing import Any
 
-from services.stats import summarize
-from services.zenoh_config import ZenohConfig, free_port, open_session
+from grasp_hal.services.stats import summarize
+from grasp_hal.services.zenoh_config import ZenohConfig, free_port, open_session
 
 PING_KEY = "grasp/bench/ping"
 PONG_KEY = "grasp/bench/pong"
@@ -58,8 +58,8 @@ def run_loop(
     rate: float, seconds: float, child_mode: str = "peer", nice: int = 0,
     command_latency: float | None = None, latency_jitter: float = 0.0,
 ) -> dict[str, Any]:
-    from services.client import Client
-    from services.supervisor import Supervisor, SupervisorConfig
+    from grasp_hal.services.client import Client
+    from grasp_hal.services.supervisor import Supervisor, SupervisorConfig
 
     period, timestep = sim_timing(rate)
     ep = f"tcp/127.0.0.1:{free_port()}"
@@ -123,13 +123,9 @@ def run_loop(
 
 def run_pingpong(rate: float, seconds: float, size: int = 480, nice: int = 0) -> dict[str, Any]:
     ep = f"tcp/127.0.0.1:{free_port()}"
-    env = dict(os.environ)
-    from services.supervisor import PROJECT_ROOT
-
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(PROJECT_ROOT), env.get("PYTHONPATH")) if p)
     with open_session(ZenohConfig(mode="router", listen=(ep,), connect=())):
-        base = [sys.executable, "-m", "services.bench", "--connect", ep, "--nice", str(nice)]
-        pong = subprocess.Popen([*base, "pong"], env=env)
+        base = [sys.executable, "-m", "grasp_hal.services.bench", "--connect", ep, "--nice", str(nice)]
+        pong = subprocess.Popen([*base, "pong"])
         try:
             out = subprocess.run(
                 [
@@ -142,7 +138,6 @@ def run_pingpong(rate: float, seconds: float, size: int = 480, nice: int = 0) ->
                     "--size",
                     str(size),
                 ],
-                env=env,
                 capture_output=True,
                 text=True,
                 timeout=seconds + 60,
@@ -171,8 +166,8 @@ def run_lockstep(object_name: str, seed: int, child_mode: str = "peer", nice: in
                  timeout: float = 600.0, command_latency: float | None = None,
                  latency_jitter: float = 0.0) -> dict[str, Any]:
     """One pick-and-place on the lockstep clock through the processes."""
-    from services.client import Client
-    from services.supervisor import Supervisor, SupervisorConfig
+    from grasp_hal.services.client import Client
+    from grasp_hal.services.supervisor import Supervisor, SupervisorConfig
 
     ep = f"tcp/127.0.0.1:{free_port()}"
     cfg = SupervisorConfig(listen=(ep,), clock="lockstep", child_mode=child_mode, log_level="WARNING",
@@ -224,12 +219,12 @@ def run_in_process(object_name: str, seed: int, primitive: str = "pick_and_place
     one that starts the goal."""
     import mujoco
 
-    from control.engine import Engine
-    from services.driver_core import CoreConfig
-    from services.latency import DEFAULT_COMMAND_LATENCY
-    from sim_driver import driver as sim_driver_module
-    from sim_driver.driver import SimDriver
-    from sim_driver.loopback import Loopback
+    from grasp_hal.control.engine import Engine
+    from grasp_hal.runtime.driver_core import CoreConfig
+    from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
+    from grasp_hal.services.loopback import Loopback
+    from grasp_hal.sim_driver import driver as sim_driver_module
+    from grasp_hal.sim_driver.driver import SimDriver
 
     latency = DEFAULT_COMMAND_LATENCY if command_latency is None else command_latency
     lb = Loopback(SimDriver(object=object_name), Engine(),
@@ -409,7 +404,7 @@ def ping(connect: str, rate: float, seconds: float, size: int) -> int:
 
 
 def entry(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m services.bench")
+    ap = argparse.ArgumentParser(prog="python -m grasp_hal.services.bench")
     ap.add_argument("--connect", required=True)
     ap.add_argument("--nice", type=int, default=0)
     sub = ap.add_subparsers(dest="role", required=True)

@@ -1,4 +1,4 @@
-"""`grasp-hal`: launch the service and talk to it.
+"""The service's commands of `grasp-hal`: launch the service and talk to it.
 
 Exit codes: 0 success; 1 the primitive (or demo) ran and failed; 2 bad input,
 an error reply, or the service is unreachable; 3 the driver could not be
@@ -17,9 +17,9 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from services.configs import ConfigError, add_latency_arguments, load_json_arg
-from services.keys import DEFAULT_ROBOT, KeyExprError
-from services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfigError
+from grasp_hal.services.configs import ConfigError, add_latency_arguments, load_json_arg
+from grasp_hal.services.keys import DEFAULT_ROBOT, KeyExprError
+from grasp_hal.services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfigError
 
 EXIT_OK, EXIT_FAILED, EXIT_ERROR, EXIT_DRIVER = 0, 1, 2, 3
 
@@ -29,7 +29,7 @@ def _print(obj: Any) -> None:
 
 
 def _client(args: argparse.Namespace) -> Any:
-    from services.client import Client
+    from grasp_hal.services.client import Client
 
     return Client(
         connect=args.connect or [DEFAULT_ENDPOINT], robot=args.robot, config_file=args.config
@@ -51,7 +51,7 @@ def _stop_on_signals() -> threading.Event:
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    from services.supervisor import SupervisorConfig, main
+    from grasp_hal.services.supervisor import SupervisorConfig, main
 
     driver_config = (
         load_json_arg(args.driver_config, "--driver-config") if args.driver_config else {}
@@ -74,9 +74,9 @@ def cmd_launch(args: argparse.Namespace) -> int:
     recorder = None
     if args.record:
         listen = (args.listen or [DEFAULT_ENDPOINT])[0]
-        from services.zenoh_config import local_endpoints
+        from grasp_hal.services.zenoh_config import local_endpoints
 
-        argv = [sys.executable, "-m", "services.recorder", "--robot", args.robot, "--out", args.record,
+        argv = [sys.executable, "-m", "grasp_hal.services.recorder", "--robot", args.robot, "--out", args.record,
                 "--connect", local_endpoints([listen])[0]]
         if args.deploy and "recorder" in dep:
             argv += ["--config", dep["recorder"]]
@@ -136,7 +136,7 @@ def load_deployment(path: str) -> dict[str, Any]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from services.client import ServiceError
+    from grasp_hal.services.client import ServiceError
 
     params = load_json_arg(args.params, "--params") if args.params else None
     request: dict[str, Any] = {}
@@ -169,7 +169,7 @@ def cmd_reset(args: argparse.Namespace) -> int:
 def _object_from_file(path: str, name: str | None) -> dict[str, Any]:
     """The spec of one object of an object file ({"objects": [...]}, JSON or TOML);
     `name` picks one when the file holds several."""
-    from sim_driver.objects import load_object_file
+    from grasp_hal.sim_driver.objects import load_object_file
 
     try:
         specs = load_object_file(path)
@@ -209,8 +209,8 @@ def cmd_series(args: argparse.Namespace) -> int:
 def cmd_echo(args: argparse.Namespace) -> int:
     import msgpack
 
-    from hal.errors import MessageError
-    from hal.messages import decode_command, decode_state
+    from grasp_hal.hal.errors import MessageError
+    from grasp_hal.hal.messages import decode_command, decode_state
 
     checks = {"state": decode_state, "command": decode_command}
     stop = _stop_on_signals()
@@ -244,15 +244,15 @@ def cmd_echo(args: argparse.Namespace) -> int:
 
 def cmd_model(args: argparse.Namespace) -> int:
     if args.urdf:
-        from robot_model.urdf import robot_urdf
+        from grasp_hal.robot_model.urdf import robot_urdf
 
         if args.scene or args.object:
             print("grasp-hal model: --urdf is the robot alone (no --scene, --object)", file=sys.stderr)
             return EXIT_ERROR
         xml = robot_urdf()
     elif args.scene:
-        from sim_driver.objects import get_object
-        from sim_driver.scene import scene_mjcf
+        from grasp_hal.sim_driver.objects import get_object
+        from grasp_hal.sim_driver.scene import scene_mjcf
 
         try:
             xml = scene_mjcf(get_object(args.object) if args.object else None)
@@ -260,7 +260,7 @@ def cmd_model(args: argparse.Namespace) -> int:
             print(f"grasp-hal model: {exc}", file=sys.stderr)
             return EXIT_ERROR
     else:
-        from robot_model.mjcf import robot_mjcf
+        from grasp_hal.robot_model.mjcf import robot_mjcf
 
         if args.object:
             print("grasp-hal model: --object needs --scene", file=sys.stderr)
@@ -272,7 +272,7 @@ def cmd_model(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from services.bench import bench_lockstep, bench_loop
+    from grasp_hal.services.bench import bench_lockstep, bench_loop
 
     if args.bench == "lockstep":
         result = bench_lockstep(args.object, args.seed, args.child_mode, args.nice, args.pingpong_seconds,
@@ -287,7 +287,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from services.demo import main
+    from grasp_hal.services.demo import main
 
     def handler(signum: int, _frame: Any) -> None:
         raise KeyboardInterrupt
@@ -308,49 +308,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
     )
 
 
-def cmd_eval(args: argparse.Namespace) -> int:
-    from evaluation.cli import main as eval_main
-
-    def handler(signum: int, _frame: Any) -> None:
-        raise KeyboardInterrupt
-
-    # Ctrl-C or a kill keeps the trials done (evaluation.runner): installed explicitly,
-    # since a shell starting the run in the background hands it SIGINT ignored
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    return eval_main(args)
-
-
 def cmd_secure_config(args: argparse.Namespace) -> int:
-    from services.secure import write_secure_deployment
+    from grasp_hal.services.secure import write_secure_deployment
 
     files = write_secure_deployment(args.out, tls=args.tls)
     _print({k: str(v) for k, v in files.items()})
     print(f"grasp-hal secure-config: launch with `grasp-hal launch --deploy {files['deploy']}`"
           f"{' --listen tls/127.0.0.1:7447' if args.tls else ''}; clients use --config "
           f"{files['operator']} (or observer.json5 to read only)", file=sys.stderr)
-    return EXIT_OK
-
-
-def cmd_replay(args: argparse.Namespace) -> int:
-    from services.recorder import read
-
-    if not Path(args.file).is_file():
-        print(f"grasp-hal replay: {args.file}: no such file", file=sys.stderr)
-        return EXIT_ERROR
-    topics = read(args.file)
-    summary: dict[str, Any] = {}
-    for topic, msgs in topics.items():
-        t = [m[0] for m in msgs]
-        rate = (len(t) - 1) / ((t[-1] - t[0]) * 1e-9) if len(t) > 1 and t[-1] > t[0] else None
-        summary[topic] = {"messages": len(msgs), "rate_hz": rate}
-    events = [m for _, m in topics.get("events", [])]
-    _print({"file": args.file, "topics": summary, "events": events if args.events else len(events)})
-    if args.plot:
-        from evaluation.plots import replay_plot
-
-        out = replay_plot(topics, Path(args.plot))
-        print(f"grasp-hal replay: wrote {out}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -369,12 +334,8 @@ def _net(p: argparse.ArgumentParser, timeout: float = 5.0) -> None:
     p.add_argument("--timeout", type=float, default=timeout, metavar="S", help="reply timeout [s]")
 
 
-def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="grasp-hal", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    ap.add_argument("--log", default="WARNING", help="log level (default %(default)s)")
-    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+def add_commands(sub: Any) -> None:
+    """The service's commands, added to the `grasp-hal` sub-parsers `sub`."""
 
     p = sub.add_parser(
         "launch", help="run the supervisor, driver and controller until SIGINT/SIGTERM"
@@ -515,31 +476,15 @@ def parser() -> argparse.ArgumentParser:
     add_latency_arguments(p)
     p.set_defaults(fn=cmd_demo)
 
-    from evaluation.cli import add_arguments as eval_arguments
-
-    p = sub.add_parser("eval", help="randomized repeatability trials through the service (Table 1)")
-    eval_arguments(p)
-    p.set_defaults(fn=cmd_eval)
-
-    from sim_driver.objects_cli import add_objects_command
-
-    add_objects_command(sub)
-
     p = sub.add_parser("secure-config", help="write a user/password + ACL (+ TLS) deployment")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--tls", action="store_true", help="also make a CA and a router certificate (openssl)")
     p.set_defaults(fn=cmd_secure_config)
 
-    p = sub.add_parser("replay", help="print (or plot) an MCAP recording")
-    p.add_argument("file")
-    p.add_argument("--plot", metavar="FILE.png", help="plot joint positions, strains and wrist force")
-    p.add_argument("--events", action="store_true", help="print every primitive event")
-    p.set_defaults(fn=cmd_replay)
-    return ap
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+def run(args: argparse.Namespace) -> int:
+    """Run the command parsed into `args` (its `fn`), with the CLI's logging and exit codes."""
     level = args.log.upper()
     if args.command == "launch" and args.log == "WARNING":
         level = "INFO"
@@ -547,7 +492,7 @@ def main(argv: list[str] | None = None) -> int:
         level=level, stream=sys.stderr, format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
     args.log = level
-    from services.client import ServiceError
+    from grasp_hal.services.client import ServiceError
 
     try:
         return int(args.fn(args))
@@ -564,6 +509,3 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.close()
         return EXIT_OK
 
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -19,10 +19,10 @@ from typing import Any
 import msgpack
 import zenoh
 
-from hal.errors import MessageError
-from hal.messages import StateMsg, decode_reply, decode_state
-from services.keys import DEFAULT_ROBOT, PROCESSES, Keys
-from services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, open_session
+from grasp_hal.hal.errors import MessageError
+from grasp_hal.hal.messages import StateMsg, decode_reply, decode_state
+from grasp_hal.services.keys import DEFAULT_ROBOT, PROCESSES, Keys
+from grasp_hal.services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, open_session
 
 
 class ServiceError(Exception):

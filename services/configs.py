@@ -12,7 +12,7 @@ import logging
 import os
 from typing import Any, TypeVar
 
-from services.zenoh_config import ZenohConfig
+from grasp_hal.services.zenoh_config import ZenohConfig
 
 T = TypeVar("T")
 

@@ -9,7 +9,7 @@ keeps the query. If the driver disappears (liveliness, or no state for
 `driver_lost_ms`) the goal is aborted and the caller gets a ``driver_lost``
 error reply.
 
-Run: ``python -m services.controller_node --json '{"robot": "wam0", ...}'``.
+Run: ``python -m grasp_hal.services.controller_node --json '{"robot": "wam0", ...}'``.
 """
 
 from __future__ import annotations
@@ -29,10 +29,10 @@ from typing import Any
 import msgpack
 import zenoh
 
-from control.engine import Engine, EngineError
-from control.perception import parse_perception
-from hal.errors import MessageError
-from hal.messages import (
+from grasp_hal.control.engine import Engine, EngineError
+from grasp_hal.control.perception import parse_perception
+from grasp_hal.hal.errors import MessageError
+from grasp_hal.hal.messages import (
     Mode,
     StateMsg,
     decode_reply,
@@ -41,9 +41,9 @@ from hal.messages import (
     encode_reply,
     unpack,
 )
-from services.configs import ConfigError, node_entry, renice
-from services.keys import Keys
-from services.replies import (
+from grasp_hal.services.configs import ConfigError, node_entry, renice
+from grasp_hal.services.keys import Keys
+from grasp_hal.services.replies import (
     MSGPACK,
     RequestError,
     finish,
@@ -55,8 +55,8 @@ from services.replies import (
     payload_of,
     serve,
 )
-from services.stats import Percentiles
-from services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, open_session
+from grasp_hal.services.stats import Percentiles
+from grasp_hal.services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, open_session
 
 log = logging.getLogger("grasp.controller")
 
@@ -94,7 +94,7 @@ class ControllerNodeConfig:
     """
 
     robot: str = "wam0"
-    primitives: str = "control.primitives:PRIMITIVES"
+    primitives: str = "grasp_hal.control.primitives:PRIMITIVES"
     dt: float = 0.002
     driver_lost_ms: float = 100.0
     arm_timeout_s: float = 2.0
@@ -645,7 +645,7 @@ def main(config: ControllerNodeConfig, stop: threading.Event | None = None) -> i
 
 
 def entry(argv: list[str] | None = None) -> int:
-    return node_entry(argv, "python -m services.controller_node", __doc__, ControllerNodeConfig, "controller",
+    return node_entry(argv, "python -m grasp_hal.services.controller_node", __doc__, ControllerNodeConfig, "controller",
                       main, EXIT_CONFIG)
 
 

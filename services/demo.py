@@ -8,9 +8,9 @@ import sys
 import time
 from typing import Any
 
-from services.client import Client, ServiceError
-from services.supervisor import StartError, Supervisor, SupervisorConfig
-from services.zenoh_config import free_port
+from grasp_hal.services.client import Client, ServiceError
+from grasp_hal.services.supervisor import StartError, Supervisor, SupervisorConfig
+from grasp_hal.services.zenoh_config import free_port
 
 
 def main(

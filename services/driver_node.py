@@ -5,7 +5,7 @@ limits and watchdog), cycles the driver and publishes the state. Zenoh
 callbacks only decode and queue; the driver is touched by the loop thread
 alone, which also answers the queued requests (arm, hold, e-stop, reset).
 
-Run: ``python -m services.driver_node --json '{"driver": "sim", ...}'``.
+Run: ``python -m grasp_hal.services.driver_node --json '{"driver": "sim", ...}'``.
 Exit codes: 0 clean stop, 2 bad config, 3 the driver could not be configured.
 """
 
@@ -33,10 +33,10 @@ import msgpack
 import numpy as np
 import zenoh
 
-from hal.driver import Driver, create_driver
-from hal.errors import ConfigurationError, MessageError
-from hal.hand import N_FINGERS
-from hal.messages import (
+from grasp_hal.hal.driver import Driver, create_driver
+from grasp_hal.hal.errors import ConfigurationError, MessageError
+from grasp_hal.hal.hand import N_FINGERS
+from grasp_hal.hal.messages import (
     MAX_MESSAGE_BYTES,
     CommandMsg,
     Mode,
@@ -44,11 +44,12 @@ from hal.messages import (
     decode_command,
     encode_state,
 )
-from services.configs import node_entry, renice
-from services.driver_core import CLOCKS, CoreConfig, DriverCore
-from services.keys import Keys
-from services.latency import DEFAULT_COMMAND_LATENCY
-from services.replies import (
+from grasp_hal.runtime.driver_core import CLOCKS, CoreConfig, DriverCore
+from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
+from grasp_hal.runtime.safety import SafetyLimits
+from grasp_hal.services.configs import node_entry, renice
+from grasp_hal.services.keys import Keys
+from grasp_hal.services.replies import (
     MSGPACK,
     RequestError,
     finish,
@@ -60,9 +61,8 @@ from services.replies import (
     parse_request,
     payload_of,
 )
-from services.safety import SafetyLimits
-from services.stats import Percentiles
-from services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, open_session
+from grasp_hal.services.stats import Percentiles
+from grasp_hal.services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, open_session
 
 log = logging.getLogger("grasp.driver")
 
@@ -883,7 +883,8 @@ def main(config: DriverNodeConfig, stop: threading.Event | None = None) -> int:
 
 
 def entry(argv: list[str] | None = None) -> int:
-    return node_entry(argv, "python -m services.driver_node", __doc__, DriverNodeConfig, "driver", main, EXIT_CONFIG)
+    return node_entry(argv, "python -m grasp_hal.services.driver_node", __doc__, DriverNodeConfig, "driver", main,
+                      EXIT_CONFIG)
 
 
 if __name__ == "__main__":

@@ -78,8 +78,8 @@ class PalmFrames:
     """The palm and wrist F/T frames of a state, from the robot's own model."""
 
     def __init__(self) -> None:
-        from control.robot import RobotModel
-        from hal.hand import HandState
+        from grasp_hal.hal.hand import HandState
+        from grasp_hal.robot_model.dynamics import RobotModel
 
         self.model = RobotModel()
         self._hand = HandState

@@ -8,7 +8,7 @@ the `mcap` library read them without a custom decoder; beside them, channels in
 Foxglove's schemas (`services.foxglove`: joint states, the palm's and the
 perceived object's frames) that its panels plot and show as they are.
 
-Run as ``python -m services.recorder --robot wam0 --connect tcp/127.0.0.1:7447 --out run.mcap``.
+Run as ``python -m grasp_hal.services.recorder --robot wam0 --connect tcp/127.0.0.1:7447 --out run.mcap``.
 """
 
 from __future__ import annotations
@@ -24,10 +24,10 @@ from typing import Any
 import msgpack
 from mcap.writer import Writer
 
-from hal.messages import decode_reply
-from services import foxglove
-from services.keys import Keys
-from services.zenoh_config import ZenohConfig, open_session
+from grasp_hal.hal.messages import decode_reply
+from grasp_hal.services import foxglove
+from grasp_hal.services.keys import Keys
+from grasp_hal.services.zenoh_config import ZenohConfig, open_session
 
 FLUSH_PERIOD_S = 1.0
 TOPICS = ("state", "command", "perception", "events")

@@ -14,26 +14,14 @@ from typing import Any
 
 import zenoh
 
-from hal.errors import MessageError
-from hal.messages import decode_request, encode_reply
+from grasp_hal.hal.errors import MessageError
+from grasp_hal.hal.messages import decode_request, encode_reply
+from grasp_hal.runtime.errors import RequestError
 
 log = logging.getLogger(__name__)
 
 JSON = zenoh.Encoding.APPLICATION_JSON
 MSGPACK = zenoh.Encoding("application/msgpack")
-
-
-class RequestError(Exception):
-    """A request a queryable refuses; `code` is machine readable, `message` for people."""
-
-    def __init__(self, code: str, message: str, **details: Any) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
-        self.details = details
-
-    def body(self) -> dict[str, Any]:
-        return {"ok": False, "code": self.code, "message": self.message, **self.details}
 
 
 def payload_of(query: zenoh.Query) -> bytes:

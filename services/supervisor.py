@@ -26,20 +26,19 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import msgpack
 import zenoh
 
-from hal.errors import MessageError
-from hal.messages import decode_reply, decode_state
-from services.configs import to_json
-from services.controller_node import ControllerNodeConfig
-from services.driver_core import CLOCKS
-from services.driver_node import EXIT_DRIVER, DriverNodeConfig
-from services.keys import Keys
-from services.replies import (
+from grasp_hal.hal.errors import MessageError
+from grasp_hal.hal.messages import decode_reply, decode_state
+from grasp_hal.runtime.driver_core import CLOCKS
+from grasp_hal.services.configs import to_json
+from grasp_hal.services.controller_node import ControllerNodeConfig
+from grasp_hal.services.driver_node import EXIT_DRIVER, DriverNodeConfig
+from grasp_hal.services.keys import Keys
+from grasp_hal.services.replies import (
     RequestError,
     finish,
     get_bool,
@@ -50,11 +49,10 @@ from services.replies import (
     payload_of,
     serve,
 )
-from services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, local_endpoints, open_session
+from grasp_hal.services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, local_endpoints, open_session
 
 log = logging.getLogger("grasp.supervisor")
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
 CHILDREN = ("driver", "controller")
 
 
@@ -103,7 +101,7 @@ class SupervisorConfig:
     child_config_files: dict[str, str] = field(default_factory=dict)
     child_mode: str = "peer"
     child_listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
-    primitives: str = "control.primitives:PRIMITIVES"
+    primitives: str = "grasp_hal.control.primitives:PRIMITIVES"
     watchdog_ms: float = 10.0
     lockstep_wait_s: float = 2.0
     lockstep_resend_s: float = 0.05
@@ -224,11 +222,11 @@ class Supervisor:
         self.events: queue.SimpleQueue[tuple[str, str]] = queue.SimpleQueue()
         self.children = {
             "driver": Child(
-                "driver", self._argv("services.driver_node", to_json(config.driver_node()))
+                "driver", self._argv("grasp_hal.services.driver_node", to_json(config.driver_node()))
             ),
             "controller": Child(
                 "controller",
-                self._argv("services.controller_node", to_json(config.controller_node())),
+                self._argv("grasp_hal.services.controller_node", to_json(config.controller_node())),
             ),
         }
         self.session: zenoh.Session | None = None
@@ -265,11 +263,9 @@ class Supervisor:
         self._monitor.start()
 
     def _spawn(self, child: Child) -> None:
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(
-            p for p in (str(PROJECT_ROOT), env.get("PYTHONPATH")) if p
-        )
-        child.proc = subprocess.Popen(child.argv, env=env, start_new_session=True)
+        # the children import grasp_hal as this process does (installed, or the
+        # checkout on PYTHONPATH, which they inherit)
+        child.proc = subprocess.Popen(child.argv, start_new_session=True)
         child.started = time.monotonic()
         child.exit_code = None
         child.token_lost_at = None

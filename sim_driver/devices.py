@@ -7,13 +7,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hal.arm import Arm, ArmCommand, ArmState, JointLimits
-from hal.force_torque import ForceTorqueSensor, Wrench
-from hal.hand import BH280_GEOMETRY, BH280_RANGES, Hand, HandCommand, HandState
-from hal.strain import StrainGauges, StrainReading
+from grasp_hal.hal.arm import Arm, ArmCommand, ArmState, JointLimits
+from grasp_hal.hal.force_torque import ForceTorqueSensor, Wrench
+from grasp_hal.hal.hand import BH280_GEOMETRY, BH280_RANGES, Hand, HandCommand, HandState
+from grasp_hal.hal.strain import StrainGauges, StrainReading
 
 if TYPE_CHECKING:
-    from sim_driver.driver import SimDriver
+    from grasp_hal.sim_driver.driver import SimDriver
 
 
 class SimArm(Arm):

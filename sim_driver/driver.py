@@ -16,19 +16,19 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from hal._values import trusted
-from hal.arm import WAM7_KD, WAM7_KP, WAM7_LIMITS, ArmState
-from hal.driver import Driver, Lifecycle, RobotState
-from hal.errors import ConfigurationError
-from hal.force_torque import Wrench
-from hal.hand import HandState
-from hal.strain import RAW_MAX, RAW_MIN, RAW_UNLOADED, StrainReading
-from robot_model.description import BASE_HEIGHT
-from robot_model.mjcf import FINGERS, INNER_KP
-from sim_driver.devices import SimArm, SimForceTorque, SimHand, SimStrain
-from sim_driver.hand_model import HandModel
-from sim_driver.objects import ObjectSpec, get_object
-from sim_driver.scene import OBJECT_BODY, PAYLOAD_WELD, TableConfig, check_obstacles, scene_mjcf
+from grasp_hal.hal._values import trusted
+from grasp_hal.hal.arm import WAM7_KD, WAM7_KP, WAM7_LIMITS, ArmState
+from grasp_hal.hal.driver import Driver, Lifecycle, RobotState
+from grasp_hal.hal.errors import ConfigurationError
+from grasp_hal.hal.force_torque import Wrench
+from grasp_hal.hal.hand import HandState
+from grasp_hal.hal.strain import RAW_MAX, RAW_MIN, RAW_UNLOADED, StrainReading
+from grasp_hal.robot_model.description import BASE_HEIGHT
+from grasp_hal.robot_model.mjcf import FINGERS, INNER_KP
+from grasp_hal.sim_driver.devices import SimArm, SimForceTorque, SimHand, SimStrain
+from grasp_hal.sim_driver.hand_model import HandModel
+from grasp_hal.sim_driver.objects import ObjectSpec, get_object
+from grasp_hal.sim_driver.scene import OBJECT_BODY, PAYLOAD_WELD, TableConfig, check_obstacles, scene_mjcf
 
 #: Hand above the middle of the table, palm down, 0.25 m above its top [rad].
 READY_Q = np.array([0.0, 0.7481, 0.0, 2.052, 0.0, 0.3415, 0.0])
@@ -420,7 +420,7 @@ class SimDriver(Driver):
 
     def start_video(self, path: str, fps: int = 30) -> None:
         """Render the scene offscreen into `path` (MP4) from now on."""
-        from sim_driver.video import VideoRecorder
+        from grasp_hal.sim_driver.video import VideoRecorder
 
         self.stop_video()
         self.video = VideoRecorder(self.model, path, fps=fps)

@@ -34,8 +34,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hal.hand import BH280_GEOMETRY, BH280_RANGES, HandGeometry
-from sim_driver.objects import ObjectSpec
+from grasp_hal.hal.hand import BH280_GEOMETRY, BH280_RANGES, HandGeometry
+from grasp_hal.sim_driver.objects import ObjectSpec
 
 #: The controller's cup/tripod rule (preshape.choose_preshape): elongated above this ratio.
 ELONGATED_RATIO = 1.8

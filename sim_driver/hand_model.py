@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from hal.hand import BH280_RANGES, FingerStatus, HandCommand, HandMode, HandRanges
+from grasp_hal.hal.hand import BH280_RANGES, FingerStatus, HandCommand, HandMode, HandRanges
 
 INNER_RATIO = 125.0
 DISTAL_RATIO = 93.75

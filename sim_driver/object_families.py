@@ -59,8 +59,8 @@ from typing import Any
 
 import numpy as np
 
-from sim_driver.hand_fit import fit_problems
-from sim_driver.objects import ObjectSpec, PartSpec
+from grasp_hal.sim_driver.hand_fit import fit_problems
+from grasp_hal.sim_driver.objects import ObjectSpec, PartSpec
 
 #: Effective densities [kg/m^3] (module docstring).
 MATERIALS: dict[str, tuple[float, float]] = {

@@ -15,7 +15,7 @@ EXIT_OK, EXIT_ERROR = 0, 2
 
 def add_objects_command(sub: Any) -> None:
     """Add ``objects`` (with ``generate``) to the subparsers ``sub`` of the grasp-hal parser."""
-    from sim_driver.object_families import FAMILIES, MAX_COUNT, MAX_SEED
+    from grasp_hal.sim_driver.object_families import FAMILIES, MAX_COUNT, MAX_SEED
 
     p = sub.add_parser("objects", help="object files: generate random graspable objects")
     osub = p.add_subparsers(dest="objects_command", required=True, metavar="ACTION")
@@ -31,7 +31,7 @@ def add_objects_command(sub: Any) -> None:
 
 def cmd_objects_generate(args: argparse.Namespace) -> int:
     """Draw and write the objects; a bad argument is refused naming the option and its range."""
-    from sim_driver.object_families import generate, write_object_file
+    from grasp_hal.sim_driver.object_families import generate, write_object_file
 
     families = args.families.split(",") if args.families is not None else None
     try:

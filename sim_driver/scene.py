@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from robot_model.description import BASE_HEIGHT, WAM7_BH280, RobotDescription
-from robot_model.mjcf import OPTION, WORLD_CONAFFINITY, WORLD_CONTYPE, robot_parts
-from sim_driver.objects import ObjectSpec
+from grasp_hal.robot_model.description import BASE_HEIGHT, WAM7_BH280, RobotDescription
+from grasp_hal.robot_model.mjcf import OPTION, WORLD_CONAFFINITY, WORLD_CONTYPE, robot_parts
+from grasp_hal.sim_driver.objects import ObjectSpec
 
 OBJECT_BODY = "object"
 TABLE_GEOM = "table"

@@ -8,10 +8,10 @@ process's own core in the service's order, so a trial here is the service's
 through the service. The truth is read only here, to score, never by the controller."""
 import argparse, json, time
 import numpy as np
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
-from control.engine import Engine
-from evaluation.trials import PLACE_TOLERANCE_M, REST_TOLERANCE_M, DEFAULT_OFFSET, trial_seed
+from grasp_hal.sim_driver.driver import SimDriver
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.evaluation.trials import PLACE_TOLERANCE_M, REST_TOLERANCE_M, DEFAULT_OFFSET, trial_seed
 
 ap = argparse.ArgumentParser()
 ap.add_argument("objects")

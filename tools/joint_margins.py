@@ -6,11 +6,11 @@ Prints the outcome, the smallest distance of each joint from its limits over
 the trial, and where the worst one was (the controller's own joint states; no
 truth is read)."""
 import sys, json, numpy as np
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
-from control.engine import Engine
-from evaluation.trials import trial_seed
-from hal.arm import WAM7_LIMITS
+from grasp_hal.sim_driver.driver import SimDriver
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.evaluation.trials import trial_seed
+from grasp_hal.hal.arm import WAM7_LIMITS
 obj, idx = sys.argv[1], int(sys.argv[2])
 eng = Engine()
 lb = Loopback(SimDriver(object=obj), eng)

@@ -6,9 +6,9 @@ For looking at a trial; the camera looks at the object's true position (the
 truth read only here, never by the controller). Needs MUJOCO_GL=egl (set here)."""
 import os, sys; os.environ["MUJOCO_GL"]="egl"
 import numpy as np, mujoco, imageio
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
-from control.engine import Engine
+from grasp_hal.sim_driver.driver import SimDriver
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.control.engine import Engine
 obj=sys.argv[1]; seed=int(sys.argv[2]); mode=sys.argv[3]; stages=sys.argv[4].split(',')
 lb = Loopback(SimDriver(object=obj), Engine())
 tr = lb.reset(object=obj, seed=seed)

@@ -10,10 +10,10 @@ import json, os, sys
 from pathlib import Path
 import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from control.engine import Engine
-from evaluation.trials import trial_seed
-from sim_driver.driver import ROBOT_BASE, SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.evaluation.trials import trial_seed
+from grasp_hal.sim_driver.driver import ROBOT_BASE, SimDriver
+from grasp_hal.services.loopback import Loopback
 
 obj, idx = sys.argv[1], int(sys.argv[2])
 params = json.loads(sys.argv[3]) if len(sys.argv) > 3 else {}

@@ -15,10 +15,10 @@ import mujoco
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from control.engine import Engine  # noqa: E402
-from evaluation.trials import DEFAULT_OFFSET, trial_seed  # noqa: E402
-from sim_driver.driver import SimDriver  # noqa: E402
-from sim_driver.loopback import Loopback  # noqa: E402
+from grasp_hal.control.engine import Engine  # noqa: E402
+from grasp_hal.evaluation.trials import DEFAULT_OFFSET, trial_seed  # noqa: E402
+from grasp_hal.sim_driver.driver import SimDriver  # noqa: E402
+from grasp_hal.services.loopback import Loopback  # noqa: E402
 
 a = sys.argv[1:] + [None] * 3
 obj, idx = a[0] or "maglite", int(a[1] or 76)

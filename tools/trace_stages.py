@@ -1,7 +1,7 @@
 import sys, numpy as np
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
-from control.engine import Engine
+from grasp_hal.sim_driver.driver import SimDriver
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.control.engine import Engine
 obj=sys.argv[1]; seed=int(sys.argv[2]); mode = sys.argv[3] if len(sys.argv)>3 else 'envelop'
 lb = Loopback(SimDriver(object=obj), Engine())
 tr = lb.reset(object=obj, seed=seed)

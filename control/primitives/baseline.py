@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control.engine import Action, Context, Outcome
-from control.params import param, parse
-from control.perception import cross_section
-from control.primitives.common import (
+from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.params import param, parse
+from grasp_hal.control.perception import cross_section
+from grasp_hal.control.primitives.common import (
     Prim,
     all_settled,
     finger_cmd,
@@ -28,9 +28,9 @@ from control.primitives.common import (
     move_to_pose,
     strain_spanned,
 )
-from control.primitives.preshape import Preshape, choose_preshape, fingertip_offset, launch_pose
-from control.primitives.sequence import _need_perception
-from control.primitives.transport import LiftParams, lifting
+from grasp_hal.control.primitives.preshape import Preshape, choose_preshape, fingertip_offset, launch_pose
+from grasp_hal.control.primitives.sequence import _need_perception
+from grasp_hal.control.primitives.transport import LiftParams, lifting
 
 
 @dataclass(frozen=True)

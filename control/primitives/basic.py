@@ -6,11 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control import _fast
-from control.engine import Action, Context, Outcome
-from control.params import param, parse
-from control.perception import quat_to_mat
-from control.primitives.common import Prim, all_settled, finger_cmd, move_to_pose
+from grasp_hal.control import _fast
+from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.params import param, parse
+from grasp_hal.control.perception import quat_to_mat
+from grasp_hal.control.primitives.common import Prim, all_settled, finger_cmd, move_to_pose
 
 
 @dataclass(frozen=True)
@@ -25,11 +25,11 @@ def move(ctx: Context, raw: dict) -> Prim:
     p = parse(MoveParams, raw)
     q = np.array(p.quat)
     if _fast.norm(q) < 0.5:
-        from control.params import ParamError
+        from grasp_hal.control.params import ParamError
 
         raise ParamError("params.quat: must be a unit quaternion")
     if _fast.norm(np.array(p.pos)) > 1.1:
-        from control.params import ParamError
+        from grasp_hal.control.params import ParamError
 
         raise ParamError(f"params.pos: {list(p.pos)} is out of the arm's reach (1.1 m from the shoulder)")
     state = yield Action()
@@ -51,13 +51,13 @@ class JointsParams:
 def joints(ctx: Context, raw: dict) -> Prim:
     """A joint-space move: joint velocities on a saturated P law toward `q`, tracked by
     Eq. 2 (computed torque with velocity feedback), the fastest joint at `speed`."""
-    from hal.arm import WAM7_LIMITS
+    from grasp_hal.hal.arm import WAM7_LIMITS
 
     p = parse(JointsParams, raw)
     goal = np.array(p.q)
     outside = [f"J{i + 1}" for i in range(7) if not WAM7_LIMITS.lower[i] <= goal[i] <= WAM7_LIMITS.upper[i]]
     if outside:
-        from control.params import ParamError
+        from grasp_hal.control.params import ParamError
 
         raise ParamError(f"params.q: {', '.join(outside)} outside the joint range "
                          f"{WAM7_LIMITS.lower.round(2).tolist()}..{WAM7_LIMITS.upper.round(2).tolist()} rad")

@@ -10,12 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from control import _fast
-from control.engine import Action, Context, Outcome
-from control.osc import pose_error
-from hal.hand import FingerStatus, HandCommand, HandMode
-from hal.messages import StateMsg
-from hal.strain import RAW_MAX, RAW_MIN
+from grasp_hal.control import _fast
+from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.osc import pose_error
+from grasp_hal.hal.hand import FingerStatus, HandCommand, HandMode
+from grasp_hal.hal.messages import StateMsg
+from grasp_hal.hal.strain import RAW_MAX, RAW_MIN
 
 Prim = Generator[Action, StateMsg, Outcome]
 

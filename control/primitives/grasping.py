@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control import _fast
-from control.engine import Action, Context, Outcome
-from control.params import param, parse
-from control.primitives.common import (
+from grasp_hal.control import _fast
+from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.params import param, parse
+from grasp_hal.control.primitives.common import (
     ForceFilter,
     Prim,
     SensorFault,
@@ -29,7 +29,7 @@ from control.primitives.common import (
     halted,
     station_keep,
 )
-from hal.hand import FingerStatus
+from grasp_hal.hal.hand import FingerStatus
 
 
 @dataclass(frozen=True)

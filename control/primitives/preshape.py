@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control import _fast
-from hal.hand import BH280_GEOMETRY, BH280_RANGES, HandGeometry
+from grasp_hal.control import _fast
+from grasp_hal.hal.hand import BH280_GEOMETRY, BH280_RANGES, HandGeometry
 
 
 def fingertip_offset(inner: float, geom: HandGeometry = BH280_GEOMETRY) -> tuple[float, float]:

@@ -22,13 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control import _fast
-from control.engine import Action, Context, Outcome
-from control.params import param, parse
-from control.primitives.common import ForceFilter, Prim, SensorFault, finger_cmd, move_to_pose, station_keep
-from control.primitives.grasping import _tip_depth
-from control.primitives.landing import _surface_normal
-from hal.hand import FingerStatus
+from grasp_hal.control import _fast
+from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.params import param, parse
+from grasp_hal.control.primitives.common import ForceFilter, Prim, SensorFault, finger_cmd, move_to_pose, station_keep
+from grasp_hal.control.primitives.grasping import _tip_depth
+from grasp_hal.control.primitives.landing import _surface_normal
+from grasp_hal.hal.hand import FingerStatus
 
 
 @dataclass(frozen=True)

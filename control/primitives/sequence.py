@@ -7,12 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control import _fast
-from control.engine import Action, Context, Outcome
-from control.osc import pose_error
-from control.params import ParamError, param, parse
-from control.perception import grasp_station, thick_station
-from control.primitives.common import (
+from grasp_hal.control import _fast
+from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.osc import pose_error
+from grasp_hal.control.params import ParamError, param, parse
+from grasp_hal.control.perception import grasp_station, thick_station
+from grasp_hal.control.primitives.common import (
     ForceFilter,
     GuardTripped,
     Prim,
@@ -23,9 +23,9 @@ from control.primitives.common import (
     measure_free_force,
     move_to_pose,
 )
-from control.primitives.grasping import GraspParams, governor, grasping
-from control.primitives.landing import LandParams, landing
-from control.primitives.preshape import (
+from grasp_hal.control.primitives.grasping import GraspParams, governor, grasping
+from grasp_hal.control.primitives.landing import LandParams, landing
+from grasp_hal.control.primitives.preshape import (
     THIN_ATTRACT,
     THIN_SQUEEZE,
     auto_grasp_mode,
@@ -35,8 +35,8 @@ from control.primitives.preshape import (
     launch_pose,
     thin_object,
 )
-from control.primitives.release import ReleaseParams, releasing
-from control.primitives.transport import LiftParams, TransportParams, expected_weight, lifting, transporting
+from grasp_hal.control.primitives.release import ReleaseParams, releasing
+from grasp_hal.control.primitives.transport import LiftParams, TransportParams, expected_weight, lifting, transporting
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ class LaunchParams:
 
 def _need_perception(ctx: Context) -> None:
     if ctx.perception is None:
-        from control.params import ParamError
+        from grasp_hal.control.params import ParamError
 
         raise ParamError("perceived: no perceived object pose in the request and none from the "
                          "perception topic (run sim/reset, or pass {\"perceived\": {\"pos\", \"quat\"}})")

@@ -7,10 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control import _fast
-from control.engine import Action, Context, Outcome
-from control.params import param, parse
-from control.primitives.common import (
+from grasp_hal.control import _fast
+from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.params import param, parse
+from grasp_hal.control.primitives.common import (
     ForceFilter,
     PayloadSupport,
     Prim,
@@ -19,7 +19,7 @@ from control.primitives.common import (
     hold_for,
     move_to_pose,
 )
-from control.primitives.landing import _surface_normal
+from grasp_hal.control.primitives.landing import _surface_normal
 
 G = 9.81
 

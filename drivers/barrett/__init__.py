@@ -14,6 +14,6 @@ Layout (raw units never leave `conversions` and `protocol`):
 - `driver`: `BarrettDriver`, the lifecycle and the bus cycle.
 """
 
-from drivers.barrett.driver import BarrettDriver
+from grasp_hal.drivers.barrett.driver import BarrettDriver
 
 __all__ = ["BarrettDriver"]

@@ -16,9 +16,9 @@ from typing import Protocol
 
 import numpy as np
 
-from drivers.barrett import conversions as cv
-from drivers.barrett.protocol import MAX_PUCK_TORQUE
-from hal.arm import N_JOINTS, WAM7_LIMITS, Arm, ArmCommand, ArmState, JointLimits
+from grasp_hal.drivers.barrett import conversions as cv
+from grasp_hal.drivers.barrett.protocol import MAX_PUCK_TORQUE
+from grasp_hal.hal.arm import N_JOINTS, WAM7_LIMITS, Arm, ArmCommand, ArmState, JointLimits
 
 #: Cut-off of the joint velocity low-pass filter [rad/s] (wam7w.conf ``omega_p``).
 VELOCITY_FILTER_OMEGA = 180.0

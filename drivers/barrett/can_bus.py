@@ -28,9 +28,9 @@ from typing import Any
 
 import can
 
-from drivers.barrett.errors import CanBusError
-from drivers.barrett.protocol import CAN_SFF_MASK, GROUP_MASK
-from hal.errors import ConfigurationError
+from grasp_hal.drivers.barrett.errors import CanBusError
+from grasp_hal.drivers.barrett.protocol import CAN_SFF_MASK, GROUP_MASK
+from grasp_hal.hal.errors import ConfigurationError
 
 #: Environment variable naming the CAN interface (channel) when the config does not.
 ENV_CAN_INTERFACE = "GRASP_HAL_CAN_INTERFACE"
@@ -52,7 +52,7 @@ NO_BITRATE_BACKENDS = frozenset({"socketcan", "virtual", "socketcand", "udp_mult
 SEND_TIMEOUT = 0.005
 #: Bus names that are providers ("module:callable" returning a `can.BusABC`), not backends.
 BUS_PROVIDERS: dict[str, str] = {
-    "emulator": "sim_driver.wam_emulator.bus:EmulatedWamBus",
+    "emulator": "grasp_hal.sim_driver.wam_emulator.bus:EmulatedWamBus",
 }
 #: What to install when a backend's vendor library or module is missing.
 BACKEND_FIX: dict[str, str] = {

@@ -15,9 +15,9 @@ from typing import Any
 
 import can
 
-from drivers.barrett.can_bus import BUS_PROVIDERS, ENV_CAN_INTERFACE, IFNAME_MAX
-from hal.arm import N_JOINTS, WAM7_HOME, WAM7_LIMITS
-from hal.errors import ConfigurationError
+from grasp_hal.drivers.barrett.can_bus import BUS_PROVIDERS, ENV_CAN_INTERFACE, IFNAME_MAX
+from grasp_hal.hal.arm import N_JOINTS, WAM7_HOME, WAM7_LIMITS
+from grasp_hal.hal.errors import ConfigurationError
 
 _IFNAME = re.compile(r"^[A-Za-z0-9_.:-]+$")
 #: A channel of a non-SocketCAN backend: no spaces or control characters.

@@ -27,9 +27,9 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from drivers.barrett.protocol import MAX_PUCK_TORQUE
-from hal.errors import LimitError, MessageError
-from hal.strain import RAW_MAX, RAW_MIN, StrainReading
+from grasp_hal.drivers.barrett.protocol import MAX_PUCK_TORQUE
+from grasp_hal.hal.errors import LimitError, MessageError
+from grasp_hal.hal.strain import RAW_MAX, RAW_MIN, StrainReading
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -27,18 +27,18 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from drivers.barrett import conversions as cv
-from drivers.barrett import protocol as pr
-from drivers.barrett.arm import BarrettArm
-from drivers.barrett.can_bus import CanBus, open_bus, open_provider
-from drivers.barrett.config import REAL_BUS, BarrettConfig
-from drivers.barrett.errors import BusTimeoutError, SafetyInterlockError
-from drivers.barrett.hand import BarrettHand
-from drivers.barrett.pucks import PuckBus, Replies, ReplyKey, position_key, prop_key
-from drivers.barrett.safety import SafetyMode, check_software_request
-from drivers.barrett.sensors import BarrettForceTorque, BarrettStrain
-from hal.driver import Driver, Lifecycle
-from hal.errors import ConfigurationError, HalError, MessageError, NotActiveError
+from grasp_hal.drivers.barrett import conversions as cv
+from grasp_hal.drivers.barrett import protocol as pr
+from grasp_hal.drivers.barrett.arm import BarrettArm
+from grasp_hal.drivers.barrett.can_bus import CanBus, open_bus, open_provider
+from grasp_hal.drivers.barrett.config import REAL_BUS, BarrettConfig
+from grasp_hal.drivers.barrett.errors import BusTimeoutError, SafetyInterlockError
+from grasp_hal.drivers.barrett.hand import BarrettHand
+from grasp_hal.drivers.barrett.pucks import PuckBus, Replies, ReplyKey, position_key, prop_key
+from grasp_hal.drivers.barrett.safety import SafetyMode, check_software_request
+from grasp_hal.drivers.barrett.sensors import BarrettForceTorque, BarrettStrain
+from grasp_hal.hal.driver import Driver, Lifecycle
+from grasp_hal.hal.errors import ConfigurationError, HalError, MessageError, NotActiveError
 
 log = logging.getLogger(__name__)
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hal.errors import ConfigurationError, HalError
+from grasp_hal.hal.errors import ConfigurationError, HalError
 
 
 class CanBusError(HalError):

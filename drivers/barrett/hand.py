@@ -18,9 +18,9 @@ from typing import Protocol
 
 import numpy as np
 
-from drivers.barrett import conversions as cv
-from drivers.barrett import protocol as pr
-from hal.hand import (
+from grasp_hal.drivers.barrett import conversions as cv
+from grasp_hal.drivers.barrett import protocol as pr
+from grasp_hal.hal.hand import (
     BH280_GEOMETRY,
     BH280_RANGES,
     N_FINGERS,

@@ -21,7 +21,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from enum import IntEnum
 
-from hal.errors import MessageError
+from grasp_hal.hal.errors import MessageError
 
 # ----------------------------------------------------------------- CAN ids
 

@@ -13,9 +13,9 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
-from drivers.barrett import protocol as pr
-from drivers.barrett.can_bus import CanBus, CanFrame
-from hal.errors import ConfigurationError, MessageError
+from grasp_hal.drivers.barrett import protocol as pr
+from grasp_hal.drivers.barrett.can_bus import CanBus, CanFrame
+from grasp_hal.hal.errors import ConfigurationError, MessageError
 
 
 class ReplyKey(NamedTuple):

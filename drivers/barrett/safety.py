@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-from drivers.barrett.errors import SafetyInterlockError
+from grasp_hal.drivers.barrett.errors import SafetyInterlockError
 
 
 class SafetyMode(IntEnum):

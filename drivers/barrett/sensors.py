@@ -6,10 +6,10 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from drivers.barrett import conversions as cv
-from drivers.barrett.conversions import FloatArray
-from hal.force_torque import ForceTorqueSensor, Wrench
-from hal.strain import RAW_UNLOADED, StrainGauges, StrainReading
+from grasp_hal.drivers.barrett import conversions as cv
+from grasp_hal.drivers.barrett.conversions import FloatArray
+from grasp_hal.hal.force_torque import ForceTorqueSensor, Wrench
+from grasp_hal.hal.strain import RAW_UNLOADED, StrainGauges, StrainReading
 
 
 class BarrettForceTorque(ForceTorqueSensor):

@@ -12,6 +12,6 @@ The Barrett driver never imports this package; it is named in
 `drivers.barrett.can_bus.BUS_PROVIDERS` and imported only when asked for.
 """
 
-from sim_driver.wam_emulator.emulator import FrameStats, WamEmulator
+from grasp_hal.sim_driver.wam_emulator.emulator import FrameStats, WamEmulator
 
 __all__ = ["FrameStats", "WamEmulator"]

@@ -17,9 +17,9 @@ from typing import Any
 import can
 from can.interfaces.virtual import VirtualBus
 
-from drivers.barrett.protocol import GROUP_MASK
-from hal.errors import ConfigurationError
-from sim_driver.wam_emulator.emulator import WamEmulator
+from grasp_hal.drivers.barrett.protocol import GROUP_MASK
+from grasp_hal.hal.errors import ConfigurationError
+from grasp_hal.sim_driver.wam_emulator.emulator import WamEmulator
 
 #: Longest wait of a lockstep read for the emulator [s]; a hung emulator then shows
 #: as silent pucks instead of a hung driver.

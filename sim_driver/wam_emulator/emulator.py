@@ -25,22 +25,22 @@ from typing import Any
 import can
 import numpy as np
 
-from drivers.barrett import protocol as pr
-from hal.arm import ArmCommand
-from hal.driver import Lifecycle
-from hal.errors import ConfigurationError
-from sim_driver.driver import SimDriver
-from sim_driver.wam_emulator import units
-from sim_driver.wam_emulator.ft import accel_reading, ft_reading, tare_offset
-from sim_driver.wam_emulator.hand import HandPucks
-from sim_driver.wam_emulator.pucks import (
+from grasp_hal.drivers.barrett import protocol as pr
+from grasp_hal.hal.arm import ArmCommand
+from grasp_hal.hal.driver import Lifecycle
+from grasp_hal.hal.errors import ConfigurationError
+from grasp_hal.sim_driver.driver import SimDriver
+from grasp_hal.sim_driver.wam_emulator import units
+from grasp_hal.sim_driver.wam_emulator.ft import accel_reading, ft_reading, tare_offset
+from grasp_hal.sim_driver.wam_emulator.hand import HandPucks
+from grasp_hal.sim_driver.wam_emulator.pucks import (
     ForceTorquePuck,
     MotorPuck,
     Refused,
     SafetyMode,
     SafetyModule,
 )
-from sim_driver.wam_emulator.virtual import CountingVirtualBus
+from grasp_hal.sim_driver.wam_emulator.virtual import CountingVirtualBus
 
 log = logging.getLogger(__name__)
 M = pr.MotorProp

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_driver.driver import SimDriver
-from sim_driver.wam_emulator import units
+from grasp_hal.sim_driver.driver import SimDriver
+from grasp_hal.sim_driver.wam_emulator import units
 
 _GRAVITY = np.array([0.0, 0.0, 9.81])
 

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from drivers.barrett import protocol as pr
-from hal.hand import FingerStatus, HandCommand, HandMode
-from sim_driver.driver import SimDriver
-from sim_driver.wam_emulator import units
-from sim_driver.wam_emulator.pucks import MotorPuck
+from grasp_hal.drivers.barrett import protocol as pr
+from grasp_hal.hal.hand import FingerStatus, HandCommand, HandMode
+from grasp_hal.sim_driver.driver import SimDriver
+from grasp_hal.sim_driver.wam_emulator import units
+from grasp_hal.sim_driver.wam_emulator.pucks import MotorPuck
 
 M = pr.MotorProp
 _MOVES = (pr.MotorMode.TRAPEZOIDAL,)

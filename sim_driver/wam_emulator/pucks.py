@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import IntEnum
 
-from drivers.barrett import protocol as pr
+from grasp_hal.drivers.barrett import protocol as pr
 
 M = pr.MotorProp
 S = pr.SafetyProp

@@ -4,10 +4,10 @@ stage it was in (an evaluation counts strain-limit breaches from them)."""
 
 import numpy as np
 
-from control.engine import Engine
-from evaluation.trials import trial_seed
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.evaluation.trials import trial_seed
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import SimDriver
 
 
 def _run_until_grasping(lb: Loopback, s: float) -> str:

@@ -7,11 +7,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from control.engine import Action, Engine, Outcome
-from control.primitives.common import strain_spanned
-from evaluation.trials import trial_seed
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Action, Engine, Outcome
+from grasp_hal.control.primitives.common import strain_spanned
+from grasp_hal.evaluation.trials import trial_seed
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import SimDriver
 
 
 def _state(raw):

@@ -6,9 +6,9 @@ Scripted strain, no simulator: what the governor does with what it is given."""
 import numpy as np
 import pytest
 
-from control.engine import Action, Outcome
-from control.primitives.common import StrainGovernor, finger_cmd, governed
-from hal.hand import FingerStatus, HandCommand
+from grasp_hal.control.engine import Action, Outcome
+from grasp_hal.control.primitives.common import StrainGovernor, finger_cmd, governed
+from grasp_hal.hal.hand import FingerStatus, HandCommand
 
 REF = 2048
 

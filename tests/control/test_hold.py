@@ -6,9 +6,9 @@ carry). Checked against the sim hand's own clutch model."""
 import numpy as np
 import pytest
 
-from control.primitives.transport import squeeze
-from hal.hand import FingerStatus, HandCommand, HandMode, HandState
-from sim_driver.hand_model import BREAKAWAY_GAIN, HandModel
+from grasp_hal.control.primitives.transport import squeeze
+from grasp_hal.hal.hand import FingerStatus, HandCommand, HandMode, HandState
+from grasp_hal.sim_driver.hand_model import BREAKAWAY_GAIN, HandModel
 
 
 def _hand(inner, outer, breakaway):
@@ -68,10 +68,10 @@ def test_a_grasp_stopped_at_its_strain_limit_leaves_the_fingers_where_they_are()
     their goals (the command a goal leaves is the one the hand keeps): a limit of 200
     counts stops the pipe's grasp while the fingers close; half a second later they
     have not moved on."""
-    from control.engine import Engine
-    from evaluation.trials import trial_seed
-    from sim_driver.driver import SimDriver
-    from sim_driver.loopback import Loopback
+    from grasp_hal.control.engine import Engine
+    from grasp_hal.evaluation.trials import trial_seed
+    from grasp_hal.services.loopback import Loopback
+    from grasp_hal.sim_driver.driver import SimDriver
 
     lb = Loopback(SimDriver(object="pipe"), Engine())
     lb.reset(object="pipe", seed=trial_seed(0, "pipe", 0))
@@ -91,10 +91,10 @@ def test_a_cellphone_held_by_its_edges_does_not_creep_out_of_the_hand():
     fell from 8.6 to 4.5 N in 2 s with the fingers still) and fell 0.3 s into the
     transport. With the no-slip pass (robot_model/mjcf.py) it is carried and set
     down where it was carried."""
-    from control.engine import Engine
-    from evaluation.trials import DEFAULT_OFFSET, PLACE_TOLERANCE_M, REST_TOLERANCE_M, trial_seed
-    from sim_driver.driver import SimDriver
-    from sim_driver.loopback import Loopback
+    from grasp_hal.control.engine import Engine
+    from grasp_hal.evaluation.trials import DEFAULT_OFFSET, PLACE_TOLERANCE_M, REST_TOLERANCE_M, trial_seed
+    from grasp_hal.services.loopback import Loopback
+    from grasp_hal.sim_driver.driver import SimDriver
 
     lb = Loopback(SimDriver(object="cellphone"), Engine())
     trial = lb.reset(object="cellphone", seed=trial_seed(0, "cellphone", 2))
@@ -124,8 +124,8 @@ def test_the_transport_does_not_restart_a_finger_that_stalled_on_the_object():
     goal), and its servo lead would build into the object (the Maglite's trial 96:
     F3 broke away, its gauge past the strain limit). held_where_stalled keeps it
     where it stalled; the other fingers get the hold's goals."""
-    from control.primitives.common import held_where_stalled
-    from control.primitives.transport import TransportParams
+    from grasp_hal.control.primitives.common import held_where_stalled
+    from grasp_hal.control.primitives.transport import TransportParams
 
     assert TransportParams().restart_stalled is False
     model = HandModel()

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from control.engine import Engine
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import SimDriver
 
 
 def _tilted(quat, axis, deg):
@@ -25,7 +25,7 @@ def test_landing_from_a_tilted_palm(axis, deg):
     trial = lb.reset(object="pipe", seed=3, perception_error={"position_m": [0, 0], "orientation_deg": [0, 0]})
     per = lb.engine.perception
     q = _tilted(np.array(trial["true"]["quat"]), axis, deg)
-    from control.perception import parse_perception
+    from grasp_hal.control.perception import parse_perception
 
     lb.engine.perception = parse_perception({"perceived": {"pos": per["pos"].tolist(), "quat": q.tolist()},
                                              "spec": trial["spec"]})

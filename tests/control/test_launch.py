@@ -12,10 +12,10 @@ feels the surface, backs off and hands over to the landing."""
 import numpy as np
 import pytest
 
-from control.engine import Engine
-from evaluation.trials import trial_seed
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.evaluation.trials import trial_seed
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import SimDriver
 
 
 @pytest.fixture(scope="module")

@@ -4,9 +4,9 @@ pucks, the engine's hold)."""
 
 import numpy as np
 
-from control.engine import Engine
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import SimDriver
 
 
 def _launch(lb: Loopback, seed: int):

@@ -7,12 +7,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from control.engine import Action, Engine, Outcome
-from control.osc import OperationalSpaceController
-from control.robot import RobotModel
-from hal.arm import WAM7_LIMITS
-from sim_driver.driver import READY_Q, SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Action, Engine, Outcome
+from grasp_hal.control.osc import OperationalSpaceController
+from grasp_hal.hal.arm import WAM7_LIMITS
+from grasp_hal.robot_model.dynamics import RobotModel
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import READY_Q, SimDriver
 
 
 def _rotvec(r):

@@ -10,10 +10,10 @@ release now opens at 0.4 rad/s while it hands the object over (the first
 import numpy as np
 import pytest
 
-from control.engine import Engine
-from evaluation.trials import DEFAULT_OFFSET, PLACE_TOLERANCE_M, REST_TOLERANCE_M, trial_seed
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.evaluation.trials import DEFAULT_OFFSET, PLACE_TOLERANCE_M, REST_TOLERANCE_M, trial_seed
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import SimDriver
 
 
 @pytest.mark.parametrize("index", [3, 10])

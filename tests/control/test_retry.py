@@ -10,10 +10,10 @@ the hand puts down, opens, backs off and tries again centred off the head
 import numpy as np
 import pytest
 
-from control.engine import Engine
-from evaluation.trials import trial_seed
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.evaluation.trials import trial_seed
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import SimDriver
 
 SEED = trial_seed(0, "hammer", 6)
 AT_COM = {"launch": {"avoid_protrusions": False}}
@@ -119,8 +119,8 @@ def test_off_a_protruding_part_the_hammer_is_held_under_the_strain_limit(hammer)
 
 
 def _look_primitive(ctx, raw):
-    from control.engine import Action, Outcome
-    from control.primitives.common import look_again
+    from grasp_hal.control.engine import Action, Outcome
+    from grasp_hal.control.primitives.common import look_again
 
     state = yield Action()
     before = ctx.perception["pos"].copy()

@@ -8,9 +8,9 @@ error and add it past the speed cap: a transport asked for 0.10 m/s ran at up to
 import numpy as np
 import pytest
 
-from control.engine import Engine
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import SimDriver
 
 
 @pytest.mark.parametrize("speed", [0.05, 0.10])

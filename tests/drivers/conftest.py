@@ -20,11 +20,11 @@ import can
 import numpy as np
 import pytest
 
-from drivers.barrett import protocol as pr
-from drivers.barrett.can_bus import CanFrame, PythonCanBus, from_message, to_message
-from drivers.barrett.conversions import WAM7_J2MP
-from drivers.barrett.driver import BarrettDriver
-from drivers.barrett.safety import SafetyMode
+from grasp_hal.drivers.barrett import protocol as pr
+from grasp_hal.drivers.barrett.can_bus import CanFrame, PythonCanBus, from_message, to_message
+from grasp_hal.drivers.barrett.conversions import WAM7_J2MP
+from grasp_hal.drivers.barrett.driver import BarrettDriver
+from grasp_hal.drivers.barrett.safety import SafetyMode
 
 M = pr.MotorProp
 S = pr.SafetyProp

@@ -9,7 +9,7 @@ from pathlib import Path
 import can
 import pytest
 
-from drivers.barrett.can_bus import (
+from grasp_hal.drivers.barrett.can_bus import (
     CanFrame,
     PythonCanBus,
     check_interface,
@@ -17,9 +17,9 @@ from drivers.barrett.can_bus import (
     open_bus,
     to_message,
 )
-from drivers.barrett.driver import BarrettDriver
-from drivers.barrett.errors import CanBusError
-from hal.errors import ConfigurationError
+from grasp_hal.drivers.barrett.driver import BarrettDriver
+from grasp_hal.drivers.barrett.errors import CanBusError
+from grasp_hal.hal.errors import ConfigurationError
 
 # ----------------------------------------------------------------- frames
 

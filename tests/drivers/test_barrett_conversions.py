@@ -14,10 +14,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.barrett import conversions as cv
-from drivers.barrett import protocol as pr
-from hal.arm import WAM7_LIMITS
-from hal.errors import LimitError, MessageError
+from grasp_hal.drivers.barrett import conversions as cv
+from grasp_hal.drivers.barrett import protocol as pr
+from grasp_hal.hal.arm import WAM7_LIMITS
+from grasp_hal.hal.errors import LimitError, MessageError
 
 int16 = st.integers(min_value=-(1 << 15), max_value=(1 << 15) - 1)
 triplet = st.tuples(int16, int16, int16)

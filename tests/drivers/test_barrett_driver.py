@@ -11,17 +11,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.barrett import conversions as cv
-from drivers.barrett import protocol as pr
-from drivers.barrett.can_bus import PythonCanBus
-from drivers.barrett.driver import BarrettDriver
-from drivers.barrett.errors import BusTimeoutError, SafetyInterlockError
-from drivers.barrett.pucks import PuckBus, position_key
-from drivers.barrett.safety import SafetyMode
-from hal.arm import WAM7_HOME, WAM7_LIMITS, ArmCommand
-from hal.driver import Lifecycle, create_driver
-from hal.errors import ConfigurationError, NotActiveError
-from hal.hand import FingerStatus, HandCommand, HandMode
+from grasp_hal.drivers.barrett import conversions as cv
+from grasp_hal.drivers.barrett import protocol as pr
+from grasp_hal.drivers.barrett.can_bus import PythonCanBus
+from grasp_hal.drivers.barrett.driver import BarrettDriver
+from grasp_hal.drivers.barrett.errors import BusTimeoutError, SafetyInterlockError
+from grasp_hal.drivers.barrett.pucks import PuckBus, position_key
+from grasp_hal.drivers.barrett.safety import SafetyMode
+from grasp_hal.hal.arm import WAM7_HOME, WAM7_LIMITS, ArmCommand
+from grasp_hal.hal.driver import Lifecycle, create_driver
+from grasp_hal.hal.errors import ConfigurationError, NotActiveError
+from grasp_hal.hal.hand import FingerStatus, HandCommand, HandMode
 
 M = pr.MotorProp
 S = pr.SafetyProp

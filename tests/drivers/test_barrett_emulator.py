@@ -18,19 +18,19 @@ import mujoco
 import numpy as np
 import pytest
 
-from drivers.barrett import conversions as cv
-from drivers.barrett import protocol as pr
-from drivers.barrett.driver import BarrettDriver
-from drivers.barrett.errors import BusTimeoutError, SafetyInterlockError
-from drivers.barrett.safety import SafetyMode
-from hal.arm import WAM7_HOME, WAM7_KD, WAM7_KP, ArmCommand
-from hal.driver import Lifecycle
-from hal.errors import ConfigurationError
-from hal.hand import FingerStatus, HandCommand, HandMode
-from robot_model.description import dh_forward
-from sim_driver.driver import READY_Q, SimDriver
-from sim_driver.wam_emulator import WamEmulator
-from sim_driver.wam_emulator.pucks import PendantRefused
+from grasp_hal.drivers.barrett import conversions as cv
+from grasp_hal.drivers.barrett import protocol as pr
+from grasp_hal.drivers.barrett.driver import BarrettDriver
+from grasp_hal.drivers.barrett.errors import BusTimeoutError, SafetyInterlockError
+from grasp_hal.drivers.barrett.safety import SafetyMode
+from grasp_hal.hal.arm import WAM7_HOME, WAM7_KD, WAM7_KP, ArmCommand
+from grasp_hal.hal.driver import Lifecycle
+from grasp_hal.hal.errors import ConfigurationError
+from grasp_hal.hal.hand import FingerStatus, HandCommand, HandMode
+from grasp_hal.robot_model.description import dh_forward
+from grasp_hal.sim_driver.driver import READY_Q, SimDriver
+from grasp_hal.sim_driver.wam_emulator import WamEmulator
+from grasp_hal.sim_driver.wam_emulator.pucks import PendantRefused
 
 #: A box between the fingers of the hand at READY (palm at world (0.55, 0, 0.25), facing down).
 BOX = [{"type": "box", "size": [0.03, 0.03, 0.03], "pos": [0.55, 0.0, 0.19]}]
@@ -353,7 +353,7 @@ def test_a_silent_puck_faults_the_driver_within_its_watchdog(
 
 
 def test_the_emulators_units_agree_with_the_drivers_conversions() -> None:
-    from sim_driver.wam_emulator import units
+    from grasp_hal.sim_driver.wam_emulator import units
 
     np.testing.assert_array_equal(units.J2MP, cv.WAM7_J2MP)
     assert units.CTS == cv.COUNTS_PER_REV and units.IPNM == cv.DEFAULT_IPNM

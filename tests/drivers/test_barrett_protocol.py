@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.barrett import protocol as pr
-from hal.errors import MessageError
+from grasp_hal.drivers.barrett import protocol as pr
+from grasp_hal.hal.errors import MessageError
 
 FAST = settings(max_examples=80, deadline=None)
 

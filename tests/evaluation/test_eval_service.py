@@ -20,7 +20,7 @@ def _eval(tmp: Path, *args: str) -> dict:
     out = tmp / "report.json"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run(
-        [sys.executable, "-m", "services.cli", "eval", "--json", str(out), *args],
+        [sys.executable, "-m", "grasp_hal", "eval", "--json", str(out), *args],
         capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "| pipe |" in proc.stdout  # the Markdown table on the terminal
@@ -107,7 +107,7 @@ def _interrupted_eval(tmp_path: Path, args: list[str], first: bytes, pauses: lis
     log = tmp_path / "stderr.txt"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     with log.open("wb") as err:
-        proc = subprocess.Popen([sys.executable, "-m", "services.cli", "eval", "--json", str(out), *args],
+        proc = subprocess.Popen([sys.executable, "-m", "grasp_hal", "eval", "--json", str(out), *args],
                                 stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT, env=env)
         deadline = time.monotonic() + 300
         while first not in log.read_bytes() and proc.poll() is None and time.monotonic() < deadline:
@@ -159,7 +159,7 @@ def test_resume_runs_only_the_missing_trials(one_worker, tmp_path):
     first.write_text(json.dumps(report))
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     bad = subprocess.run(
-        [sys.executable, "-m", "services.cli", "eval", "--object", "pipe", "--trials", "3", "--seed", "6",
+        [sys.executable, "-m", "grasp_hal", "eval", "--object", "pipe", "--trials", "3", "--seed", "6",
          "--baseline", "--resume", str(first)], capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
     assert bad.returncode == 2 and "seed = 5" in bad.stderr and "must match" in bad.stderr, bad.stderr[-2000:]
     more = _eval(tmp_path, "--object", "pipe", "--trials", "3", "--seed", "5", "--baseline", "--resume", str(first))
@@ -181,13 +181,13 @@ def test_params_reach_every_trial_and_bad_ones_are_refused_first(one_worker, tmp
     report, _ = one_worker
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     bad = subprocess.run(
-        [sys.executable, "-m", "services.cli", "eval", "--object", "pipe", "--trials", "1",
+        [sys.executable, "-m", "grasp_hal", "eval", "--object", "pipe", "--trials", "1",
          "--params", '{"lift": {"height": 3}}'], capture_output=True, text=True, cwd=ROOT, env=env, timeout=60)
     assert bad.returncode == 2 and "params.lift.height" in bad.stderr, bad.stderr[-2000:]
     first = tmp_path / "first.json"
     first.write_text(json.dumps(report))
     mixed = subprocess.run(
-        [sys.executable, "-m", "services.cli", "eval", "--object", "pipe", "--trials", "2", "--seed", "5",
+        [sys.executable, "-m", "grasp_hal", "eval", "--object", "pipe", "--trials", "2", "--seed", "5",
          "--baseline", "--params", '{"lift_height": 0.05}', "--resume", str(first)],
         capture_output=True, text=True, cwd=ROOT, env=env, timeout=60)
     assert mixed.returncode == 2 and "params" in mixed.stderr and "must match" in mixed.stderr, mixed.stderr[-2000:]

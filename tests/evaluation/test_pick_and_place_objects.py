@@ -24,7 +24,7 @@ def _one_trial(tmp: Path, name: str) -> dict:
     out = tmp / f"{name}.json"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run(
-        [sys.executable, "-m", "services.cli", "eval", "--object", name, "--trials", "1", "--seed", "0",
+        [sys.executable, "-m", "grasp_hal", "eval", "--object", name, "--trials", "1", "--seed", "0",
          "--json", str(out)],
         capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -4,10 +4,10 @@ import json
 
 import pytest
 
-from evaluation.report import build_report, markdown
-from evaluation.runner import plan
-from evaluation.stats import wilson_ci
-from evaluation.trials import TrialResult, trial_seed
+from grasp_hal.evaluation.report import build_report, markdown
+from grasp_hal.evaluation.runner import plan
+from grasp_hal.evaluation.stats import wilson_ci
+from grasp_hal.evaluation.trials import TrialResult, trial_seed
 
 
 def test_wilson_interval_known_values():
@@ -80,9 +80,9 @@ def test_claims_the_lift_could_not_check_are_counted_and_said():
 
 
 def test_eval_surface_error_options_reach_the_perception_error():
-    from evaluation.cli import parse_error
-    from services.cli import parser
-    from sim_driver.driver import PerceptionError
+    from grasp_hal.cli import parser
+    from grasp_hal.evaluation.cli import parse_error
+    from grasp_hal.sim_driver.driver import PerceptionError
 
     args = parser().parse_args(["eval", "--surface-error", "0.004", "--surface-tilt-error", "8"])
     err = parse_error(args)

@@ -4,9 +4,9 @@ import dataclasses
 
 import pytest
 
-from evaluation import resume
-from evaluation.runner import plan
-from evaluation.trials import TrialResult
+from grasp_hal.evaluation import resume
+from grasp_hal.evaluation.runner import plan
+from grasp_hal.evaluation.trials import TrialResult
 
 ERR = {"position_m": [0.01, 0.02], "orientation_deg": [5, 10]}
 

@@ -3,7 +3,7 @@ to skip a command the hand already has."""
 
 import numpy as np
 
-from hal.hand import HandCommand, HandMode
+from grasp_hal.hal.hand import HandCommand, HandMode
 
 
 def test_same_as_compares_every_field():

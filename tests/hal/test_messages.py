@@ -6,12 +6,12 @@ import msgpack
 import numpy as np
 import pytest
 
-from hal.arm import ArmCommand, ArmState
-from hal.driver import RobotState
-from hal.errors import MessageError
-from hal.force_torque import Wrench
-from hal.hand import HandCommand, HandState
-from hal.messages import (
+from grasp_hal.hal.arm import ArmCommand, ArmState
+from grasp_hal.hal.driver import RobotState
+from grasp_hal.hal.errors import MessageError
+from grasp_hal.hal.force_torque import Wrench
+from grasp_hal.hal.hand import HandCommand, HandState
+from grasp_hal.hal.messages import (
     SCHEMA_VERSION,
     CommandMsg,
     Mode,
@@ -24,7 +24,7 @@ from hal.messages import (
     encode_reply,
     encode_state,
 )
-from hal.strain import StrainReading
+from grasp_hal.hal.strain import StrainReading
 
 
 def _state():
@@ -96,7 +96,7 @@ def test_json_requests_get_json_replies_and_nan_is_refused():
 def test_wrong_length_hand_fields_are_message_errors():
     """A HAL type refusing a field surfaces as a field-named MessageError, so the
     controller counts the state as bad instead of crashing on a TypeError."""
-    from sim_driver.driver import SimDriver
+    from grasp_hal.sim_driver.driver import SimDriver
 
     d = SimDriver(object="pen")
     d.configure()

@@ -26,8 +26,8 @@ sys.path.insert(0, str(HERE.parent / "services"))
 import _service_stack  # noqa: E402
 from _service_stack import ROOT, Stack, launch, pid_gone, wait_gone  # noqa: E402
 
-from hal.messages import Mode, StateMsg, decode_state  # noqa: E402
-from services.client import ServiceError  # noqa: E402
+from grasp_hal.hal.messages import Mode, StateMsg, decode_state  # noqa: E402
+from grasp_hal.services.client import ServiceError  # noqa: E402
 
 __all__ = [
     "ROOT",
@@ -178,7 +178,7 @@ def palm_of(state: StateMsg) -> np.ndarray:
     """Palm centre [m, base frame] from the measured joint angles (the controller's model)."""
     global _MODEL
     if _MODEL is None:
-        from control.robot import RobotModel
+        from grasp_hal.robot_model.dynamics import RobotModel
 
         _MODEL = RobotModel()
     _MODEL.update(state.robot.arm.q, np.zeros(7), state.robot.hand)

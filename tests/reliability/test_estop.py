@@ -23,8 +23,8 @@ import numpy as np
 import pytest
 from _reliability import ROOT, Stack, StateLog, figure, is_mode, launch
 
-from hal.messages import Mode
-from services.client import ServiceError
+from grasp_hal.hal.messages import Mode
+from grasp_hal.services.client import ServiceError
 
 ROUNDS = 15
 
@@ -130,13 +130,13 @@ def test_estop_latches_until_released(rt_stack):
         assert modes == {Mode.ESTOP}, modes
         # `grasp-hal estop` from the command line: latches again, then releases
         out = subprocess.run(
-            [sys.executable, "-m", "services.cli", "estop", "--connect", rt_stack.endpoint],
+            [sys.executable, "-m", "grasp_hal", "estop", "--connect", rt_stack.endpoint],
             capture_output=True, text=True, timeout=30, cwd=ROOT, stdin=subprocess.DEVNULL,
         )
         assert out.returncode == 0, out.stderr
         assert '"by": "driver"' in out.stdout and '"estop"' in out.stdout, out.stdout
         out = subprocess.run(
-            [sys.executable, "-m", "services.cli", "estop", "--release",
+            [sys.executable, "-m", "grasp_hal", "estop", "--release",
              "--connect", rt_stack.endpoint],
             capture_output=True, text=True, timeout=30, cwd=ROOT, stdin=subprocess.DEVNULL,
         )

@@ -28,17 +28,17 @@ from _reliability import StateLog, figure
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from control.primitives.baseline import BaselineParams
-from control.primitives.basic import HandParams, MoveParams
-from control.primitives.grasping import GraspParams
-from control.primitives.landing import LandParams
-from control.primitives.release import ReleaseParams
-from control.primitives.sequence import LaunchParams, PickPlaceParams
-from control.primitives.transport import LiftParams, TransportParams
-from hal.arm import WAM7_LIMITS
-from hal.errors import MessageError
-from hal.messages import MAX_MESSAGE_BYTES, decode_command, decode_request
-from services.zenoh_config import ZenohConfig, open_session
+from grasp_hal.control.primitives.baseline import BaselineParams
+from grasp_hal.control.primitives.basic import HandParams, MoveParams
+from grasp_hal.control.primitives.grasping import GraspParams
+from grasp_hal.control.primitives.landing import LandParams
+from grasp_hal.control.primitives.release import ReleaseParams
+from grasp_hal.control.primitives.sequence import LaunchParams, PickPlaceParams
+from grasp_hal.control.primitives.transport import LiftParams, TransportParams
+from grasp_hal.hal.arm import WAM7_LIMITS
+from grasp_hal.hal.errors import MessageError
+from grasp_hal.hal.messages import MAX_MESSAGE_BYTES, decode_command, decode_request
+from grasp_hal.services.zenoh_config import ZenohConfig, open_session
 
 ROBOT = "grasp/wam0"
 PARAMS = {

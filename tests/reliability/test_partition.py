@@ -28,9 +28,9 @@ from pathlib import Path
 import pytest
 from _reliability import ROOT, StateLog, figure, is_mode, run_rearmed, wait_gone
 
-from hal.messages import Mode
-from services.client import Client
-from services.zenoh_config import free_port
+from grasp_hal.hal.messages import Mode
+from grasp_hal.services.client import Client
+from grasp_hal.services.zenoh_config import free_port
 
 ROUTER = """
 import json, signal, sys, threading, zenoh
@@ -140,8 +140,8 @@ def test_partition_holds_the_driver_and_recovers(hosts, tmp_path):
     router = ["nice", "-n", "-10", sys.executable, "-c", ROUTER, f"tcp/0.0.0.0:{port}"]
     _start(h, tmp_path, "router", router, None)
     for host, module, extra in (
-        ("drv", "services.driver_node", {"clock": "realtime", "nice": -10}),
-        ("ctl", "services.controller_node", {"nice": -10}),
+        ("drv", "grasp_hal.services.driver_node", {"clock": "realtime", "nice": -10}),
+        ("ctl", "grasp_hal.services.controller_node", {"nice": -10}),
     ):
         z = {"mode": "client", "listen": [], "connect": [f"tcp/{h.router_ip(host)}:{port}"]}
         _start(h, tmp_path, host, _node(module, {**extra, "zenoh": z}), h.ns(host))

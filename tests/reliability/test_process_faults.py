@@ -27,7 +27,7 @@ from _reliability import (
     wait_gone,
 )
 
-from hal.messages import Mode
+from grasp_hal.hal.messages import Mode
 
 #: Palm speed of the killed move [m/s]: the compliant landing and grasping run
 #: at 0.04 m/s at most; 0.05 is a slow transit.

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from _reliability import Goal, StateLog, figure, is_mode, palm_of
 
-from hal.messages import Mode
+from grasp_hal.hal.messages import Mode
 
 #: (fault, value, words of the reason naming the sensor)
 FAULTS = [

@@ -14,7 +14,7 @@ import time
 import pytest
 from _reliability import StateLog, figure, is_mode, launch_with_env
 
-from hal.messages import Mode
+from grasp_hal.hal.messages import Mode
 
 WATCHDOG_TICKS = 5
 

@@ -4,9 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from hal.arm import WAM7_LIMITS
-from robot_model.description import WAM7_BH280, WAM7_DH, dh_forward
-from robot_model.mjcf import robot_mjcf
+from grasp_hal.hal.arm import WAM7_LIMITS
+from grasp_hal.robot_model.description import WAM7_BH280, WAM7_DH, dh_forward
+from grasp_hal.robot_model.mjcf import robot_mjcf
 
 
 @pytest.fixture(scope="module")

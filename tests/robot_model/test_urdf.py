@@ -12,8 +12,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from robot_model.mjcf import robot_mjcf
-from robot_model.urdf import robot_urdf
+from grasp_hal.robot_model.mjcf import robot_mjcf
+from grasp_hal.robot_model.urdf import robot_urdf
 
 ROOT = Path(__file__).resolve().parents[2]
 FRAMES = [f"wam/dh{k}" for k in range(8)] + ["wam/ft", "hand/palm"] + [f"hand/{f}/tip" for f in ("F1", "F2", "F3")]
@@ -64,7 +64,7 @@ def test_its_forward_kinematics_match_the_mjcf():
 
 def test_grasp_hal_model_writes_it(tmp_path):
     out = tmp_path / "wam.urdf"
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "model", "--urdf", "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "grasp_hal", "model", "--urdf", "--out", str(out)],
                           capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert ET.parse(out).getroot().tag == "robot"

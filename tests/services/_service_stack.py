@@ -17,8 +17,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from services.client import Client
-from services.zenoh_config import free_port
+from grasp_hal.services.client import Client
+from grasp_hal.services.zenoh_config import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 READY_TIMEOUT = 60.0
@@ -93,7 +93,7 @@ def launch(tmp_path: Path, *args: str, ready_timeout: float = READY_TIMEOUT) -> 
         PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])),
     )
     proc = subprocess.Popen(
-        [sys.executable, "-m", "services.cli", "launch", "--listen", endpoint, *args],
+        [sys.executable, "-m", "grasp_hal", "launch", "--listen", endpoint, *args],
         stdout=subprocess.PIPE,
         stderr=err,
         stdin=subprocess.DEVNULL,

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from _service_stack import launch
 
-from hal.messages import decode_state
-from services.client import Client, ServiceError, Unreachable
-from services.secure import write_secure_deployment
-from services.zenoh_config import free_port
+from grasp_hal.hal.messages import decode_state
+from grasp_hal.services.client import Client, ServiceError, Unreachable
+from grasp_hal.services.secure import write_secure_deployment
+from grasp_hal.services.zenoh_config import free_port
 
 
 @pytest.fixture(scope="module")

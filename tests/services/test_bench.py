@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from services.bench import bench_lockstep, run_in_process, run_pingpong
+from grasp_hal.services.bench import bench_lockstep, run_in_process, run_pingpong
 
 
 def test_back_to_back_pingpong_between_two_processes() -> None:
@@ -32,7 +32,7 @@ def test_in_process_floor_times_the_physics_inside_the_drivers_side() -> None:
     # the module's mujoco is given back
     import mujoco
 
-    from sim_driver import driver as sim_driver_module
+    from grasp_hal.sim_driver import driver as sim_driver_module
 
     assert sim_driver_module.mujoco is mujoco
 

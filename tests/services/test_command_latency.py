@@ -8,15 +8,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.engine import Engine
-from hal.arm import ArmCommand
-from hal.driver import create_driver
-from hal.hand import HandCommand, HandMode
-from hal.messages import CommandMsg, Mode
-from services.driver_core import CoreConfig, DriverCore
-from services.latency import DEFAULT_COMMAND_LATENCY, CommandDelays, latency_ticks
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.hal.arm import ArmCommand
+from grasp_hal.hal.driver import create_driver
+from grasp_hal.hal.hand import HandCommand, HandMode
+from grasp_hal.hal.messages import CommandMsg, Mode
+from grasp_hal.runtime.driver_core import CoreConfig, DriverCore
+from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY, CommandDelays, latency_ticks
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import SimDriver
 
 
 def _core(latency: float, jitter: float = 0.0) -> DriverCore:
@@ -87,8 +87,8 @@ def test_latency_rounds_up_to_whole_periods_and_bad_settings_are_refused():
 
 
 def test_the_real_robots_driver_takes_no_modelled_latency():
-    from hal.errors import ConfigurationError
-    from services.driver_node import DriverNodeConfig, resolve_latency
+    from grasp_hal.hal.errors import ConfigurationError
+    from grasp_hal.services.driver_node import DriverNodeConfig, resolve_latency
 
     class Real:  # a driver that runs no trials: hardware
         pass

@@ -17,13 +17,13 @@ import msgpack
 import numpy as np
 import pytest
 
-from control.engine import Engine
-from hal.arm import ArmCommand
-from hal.driver import create_driver
-from hal.errors import MessageError
-from hal.hand import HandCommand, HandMode
-from hal.messages import CommandMsg, Mode, decode_command, decode_state, encode_command, encode_state, unpack
-from services.driver_core import CoreConfig, DriverCore
+from grasp_hal.control.engine import Engine
+from grasp_hal.hal.arm import ArmCommand
+from grasp_hal.hal.driver import create_driver
+from grasp_hal.hal.errors import MessageError
+from grasp_hal.hal.hand import HandCommand, HandMode
+from grasp_hal.hal.messages import CommandMsg, Mode, decode_command, decode_state, encode_command, encode_state, unpack
+from grasp_hal.runtime.driver_core import CoreConfig, DriverCore
 
 CLOSE = ("hand", {"inner": [1.6, 1.6, 1.6], "spread": 0.0, "speed": 2.0})
 MOVE = ("move", {"pos": [0.5, 0.1, -0.05], "speed": 0.2})

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 from _service_stack import launch
 
-from control.engine import Engine
-from evaluation.trials import trial_seed
-from hal.messages import decode_state
-from services.driver_core import CoreConfig
-from services.latency import DEFAULT_COMMAND_LATENCY
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.evaluation.trials import trial_seed
+from grasp_hal.hal.messages import decode_state
+from grasp_hal.runtime.driver_core import CoreConfig
+from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import SimDriver
 
 TWICE = 2 * DEFAULT_COMMAND_LATENCY
 

@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import msgpack
 import pytest
 
-from services.controller_node import ControllerNode, ControllerNodeConfig
+from grasp_hal.services.controller_node import ControllerNode, ControllerNodeConfig
 
 
 class _SlowSession:

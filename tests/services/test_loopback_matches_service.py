@@ -6,10 +6,10 @@ trial, and the service's lockstep trial does not depend on the transport."""
 
 import numpy as np
 
-from control.engine import Engine
-from evaluation.trials import trial_seed
-from sim_driver.driver import SimDriver
-from sim_driver.loopback import Loopback
+from grasp_hal.control.engine import Engine
+from grasp_hal.evaluation.trials import trial_seed
+from grasp_hal.services.loopback import Loopback
+from grasp_hal.sim_driver.driver import SimDriver
 
 
 def test_a_pick_and_place_in_process_is_the_services(stack):

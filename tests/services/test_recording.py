@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 from _service_stack import launch, wait_gone
 
-from services.latency import DEFAULT_COMMAND_LATENCY
-from services.recorder import read, read_metadata
+from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
+from grasp_hal.services.recorder import read, read_metadata
 
 
 def _recorder_pid(out: Path) -> int | None:
@@ -22,7 +22,7 @@ def _recorder_pid(out: Path) -> int | None:
                 cmd = (d / "cmdline").read_bytes().split(b"\0")
             except OSError:
                 continue
-            if b"services.recorder" in cmd and str(out).encode() in cmd:
+            if b"grasp_hal.services.recorder" in cmd and str(out).encode() in cmd:
                 return int(d.name)
     return None
 

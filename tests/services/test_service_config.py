@@ -6,11 +6,11 @@ import json
 
 import pytest
 
-from services.configs import ConfigError, from_dict, to_dict
-from services.driver_node import DriverNodeConfig
-from services.keys import KeyExprError, Keys
-from services.supervisor import SupervisorConfig
-from services.zenoh_config import ZenohConfig, ZenohConfigError, local_endpoints
+from grasp_hal.services.configs import ConfigError, from_dict, to_dict
+from grasp_hal.services.driver_node import DriverNodeConfig
+from grasp_hal.services.keys import KeyExprError, Keys
+from grasp_hal.services.supervisor import SupervisorConfig
+from grasp_hal.services.zenoh_config import ZenohConfig, ZenohConfigError, local_endpoints
 
 
 def test_keys_live_under_grasp_robot():

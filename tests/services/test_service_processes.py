@@ -12,12 +12,12 @@ import time
 import pytest
 from _service_stack import ROOT, launch, wait_gone
 
-from hal.driver import DRIVERS, register_driver
-from hal.errors import ConfigurationError
-from hal.messages import Mode
-from services.client import ServiceError
-from services.driver_node import DriverNodeConfig, build_driver
-from services.zenoh_config import free_port
+from grasp_hal.hal.driver import DRIVERS, register_driver
+from grasp_hal.hal.errors import ConfigurationError
+from grasp_hal.hal.messages import Mode
+from grasp_hal.services.client import ServiceError
+from grasp_hal.services.driver_node import DriverNodeConfig, build_driver
+from grasp_hal.services.zenoh_config import free_port
 
 
 def test_killing_the_controller_holds_the_driver_and_it_is_restarted(fresh_stack):
@@ -56,7 +56,7 @@ def test_launch_with_barrett_and_no_hardware_fails_fast_naming_the_can_interface
         [
             sys.executable,
             "-m",
-            "services.cli",
+            "grasp_hal",
             "launch",
             "--driver",
             "barrett",
@@ -77,7 +77,7 @@ def test_launch_with_barrett_and_no_hardware_fails_fast_naming_the_can_interface
 
 
 def test_a_driver_module_that_cannot_be_imported_gives_a_clear_error():
-    register_driver("ghost", "drivers.no_such_driver:GhostDriver")
+    register_driver("ghost", "grasp_hal.drivers.no_such_driver:GhostDriver")
     try:
         with pytest.raises(
             ConfigurationError, match=r"driver 'ghost': its module cannot be imported"
@@ -172,7 +172,7 @@ def test_a_lost_driver_aborts_the_goal_with_an_error_reply_within_200_ms(fresh_s
 def test_demo_picks_and_places_through_the_service():
     """The README's quick start: `grasp-hal demo` exits 0 only on a truth-scored success."""
     out = subprocess.run(
-        [sys.executable, "-m", "services.cli", "demo", "--object", "pipe", "--seed", "0"],
+        [sys.executable, "-m", "grasp_hal", "demo", "--object", "pipe", "--seed", "0"],
         capture_output=True,
         text=True,
         timeout=600,

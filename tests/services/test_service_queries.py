@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from hal.messages import Mode
-from services.client import ServiceError
-from services.zenoh_config import ZenohConfig, open_session
+from grasp_hal.hal.messages import Mode
+from grasp_hal.services.client import ServiceError
+from grasp_hal.services.zenoh_config import ZenohConfig, open_session
 
 REPLY_FIELDS = {"ok", "success", "stage", "reason", "metrics", "duration_s", "goal_id"}
 #: Slow fingers: the goal runs long enough to be refused a second time and cancelled.

@@ -7,21 +7,21 @@ import math
 import numpy as np
 import pytest
 
-from hal.arm import WAM7_LIMITS, ArmCommand, ArmState
-from hal.driver import Lifecycle, RobotState, create_driver
-from hal.force_torque import Wrench
-from hal.hand import HandCommand, HandMode, HandState
-from hal.messages import CommandMsg, Mode
-from hal.strain import StrainReading
-from services.driver_core import CoreConfig, DriverCore
-from services.replies import RequestError
-from services.safety import (
+from grasp_hal.hal.arm import WAM7_LIMITS, ArmCommand, ArmState
+from grasp_hal.hal.driver import Lifecycle, RobotState, create_driver
+from grasp_hal.hal.force_torque import Wrench
+from grasp_hal.hal.hand import HandCommand, HandMode, HandState
+from grasp_hal.hal.messages import CommandMsg, Mode
+from grasp_hal.hal.strain import StrainReading
+from grasp_hal.runtime.driver_core import CoreConfig, DriverCore
+from grasp_hal.runtime.safety import (
     SafetyLimits,
     arm_violation,
     clamp_torque,
     force_violation,
     guard_hand,
 )
+from grasp_hal.services.replies import RequestError
 
 LIMITS = SafetyLimits()
 READY_Q = np.array([0.0, 0.7481, 0.0, 2.052, 0.0, 0.3415, 0.0])

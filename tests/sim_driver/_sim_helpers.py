@@ -13,9 +13,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from hal.arm import WAM7_KD, WAM7_KP, ArmCommand
-from hal.hand import HandCommand, HandMode
-from sim_driver.driver import SimDriver
+from grasp_hal.hal.arm import WAM7_KD, WAM7_KP, ArmCommand
+from grasp_hal.hal.hand import HandCommand, HandMode
+from grasp_hal.sim_driver.driver import SimDriver
 
 POSITION4 = (HandMode.POSITION,) * 4
 

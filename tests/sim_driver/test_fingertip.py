@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from _sim_helpers import make_driver
 
-from control.primitives.preshape import fingertip_offset, flat_distal_inner
-from control.robot import RobotModel
-from hal.hand import BH280_GEOMETRY
-from robot_model.mjcf import _distal_frame
+from grasp_hal.control.primitives.preshape import fingertip_offset, flat_distal_inner
+from grasp_hal.hal.hand import BH280_GEOMETRY
+from grasp_hal.robot_model.dynamics import RobotModel
+from grasp_hal.robot_model.mjcf import _distal_frame
 
 G = BH280_GEOMETRY
 

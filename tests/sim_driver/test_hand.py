@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from _sim_helpers import ArmHold, body_point, contacts, cycles, hand_cmd, make_driver, site_in_palm
 
-from hal.hand import BH280_GEOMETRY, BH280_RANGES, FingerStatus
-from sim_driver.driver import READY_HAND, SimDriver
+from grasp_hal.hal.hand import BH280_GEOMETRY, BH280_RANGES, FingerStatus
+from grasp_hal.sim_driver.driver import READY_HAND, SimDriver
 
 SPREAD = READY_HAND[3]
 F3 = 2

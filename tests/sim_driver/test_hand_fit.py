@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.primitives.preshape import fingertip_offset
-from sim_driver.hand_fit import BH280_LIMITS, depth_at_radius, fingertip, fit_problems, footprint
-from sim_driver.objects import ObjectSpec, PartSpec, library
+from grasp_hal.control.primitives.preshape import fingertip_offset
+from grasp_hal.sim_driver.hand_fit import BH280_LIMITS, depth_at_radius, fingertip, fit_problems, footprint
+from grasp_hal.sim_driver.objects import ObjectSpec, PartSpec, library
 
 
 def _box(hx: float, hy: float, hz: float, mass: float = 0.2) -> ObjectSpec:

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from _sim_helpers import make_driver, quat_angle_deg
 
-import sim_driver.driver as driver_module
-from sim_driver.hand_fit import fit_problems
-from sim_driver.object_families import FAMILIES, MATERIALS, Generated, generate, volume
-from sim_driver.objects import ObjectSpec, PartSpec
-from sim_driver.scene import scene_mjcf
+import grasp_hal.sim_driver.driver as driver_module
+from grasp_hal.sim_driver.hand_fit import fit_problems
+from grasp_hal.sim_driver.object_families import FAMILIES, MATERIALS, Generated, generate, volume
+from grasp_hal.sim_driver.objects import ObjectSpec, PartSpec
+from grasp_hal.sim_driver.scene import scene_mjcf
 
 N = 8 * len(FAMILIES)  # 56: eight of each family
 OBJECTS = generate(N, 11)

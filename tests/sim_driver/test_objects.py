@@ -12,8 +12,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim_driver.hand_fit import fit_problems
-from sim_driver.objects import (
+from grasp_hal.sim_driver.hand_fit import fit_problems
+from grasp_hal.sim_driver.objects import (
     DEFAULT_FRICTION,
     LIBRARY_PATH,
     ObjectSpec,

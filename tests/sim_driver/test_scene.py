@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from _sim_helpers import ArmHold, hand_cmd, make_driver, quat_angle_deg
 
-import sim_driver.driver as driver_module
-from hal.driver import RobotState
-from hal.errors import ConfigurationError
-from hal.messages import Mode, StateMsg, encode_state
-from sim_driver.driver import READY_HAND, SimDriver
-from sim_driver.objects import library
+import grasp_hal.sim_driver.driver as driver_module
+from grasp_hal.hal.driver import RobotState
+from grasp_hal.hal.errors import ConfigurationError
+from grasp_hal.hal.messages import Mode, StateMsg, encode_state
+from grasp_hal.sim_driver.driver import READY_HAND, SimDriver
+from grasp_hal.sim_driver.objects import library
 
 # ------------------------------------------------------------ resting objects
 

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from _sim_helpers import ArmHold, PalmImpedance, contacts, cycles, hand_cmd, make_driver
 
-from hal.hand import BH280_GEOMETRY
-from hal.strain import CONTACT_THRESHOLD, RAW_MAX, RAW_MIN, RAW_UNLOADED
-from robot_model.description import BH280_MASSES
-from robot_model.mjcf import FINGERS
-from sim_driver.driver import READY_HAND, SimDriver
-from sim_driver.objects import library
+from grasp_hal.hal.hand import BH280_GEOMETRY
+from grasp_hal.hal.strain import CONTACT_THRESHOLD, RAW_MAX, RAW_MIN, RAW_UNLOADED
+from grasp_hal.robot_model.description import BH280_MASSES
+from grasp_hal.robot_model.mjcf import FINGERS
+from grasp_hal.sim_driver.driver import READY_HAND, SimDriver
+from grasp_hal.sim_driver.objects import library
 
 G = 9.81
 SPREAD = READY_HAND[3]

@@ -9,12 +9,12 @@ tick later than with 1."""
 
 import numpy as np
 
-from control.engine import Engine
-from control.perception import parse_perception
-from evaluation.trials import trial_seed
-from hal.messages import decode_command, decode_state, encode_command, encode_state
-from services.driver_core import CoreConfig, DriverCore
-from sim_driver.driver import SimDriver
+from grasp_hal.control.engine import Engine
+from grasp_hal.control.perception import parse_perception
+from grasp_hal.evaluation.trials import trial_seed
+from grasp_hal.hal.messages import decode_command, decode_state, encode_command, encode_state
+from grasp_hal.runtime.driver_core import CoreConfig, DriverCore
+from grasp_hal.sim_driver.driver import SimDriver
 
 
 def _run(core: DriverCore, engine: Engine, seed: int, ticks: int) -> list[bytes]:

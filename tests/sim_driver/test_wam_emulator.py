@@ -9,9 +9,9 @@ import can
 import numpy as np
 import pytest
 
-from drivers.barrett import protocol as pr
-from sim_driver.wam_emulator import WamEmulator, units
-from sim_driver.wam_emulator.pucks import SafetyMode
+from grasp_hal.drivers.barrett import protocol as pr
+from grasp_hal.sim_driver.wam_emulator import WamEmulator, units
+from grasp_hal.sim_driver.wam_emulator.pucks import SafetyMode
 
 M = pr.MotorProp
 

@@ -13,10 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hal.arm import WAM7_LIMITS, JointLimits
-from hal.driver import RobotState
-from hal.hand import FINGERS, HandCommand, HandMode, HandState
-from hal.strain import RAW_SAFE_RANGE, StrainReading
+from grasp_hal.hal.arm import WAM7_LIMITS, JointLimits
+from grasp_hal.hal.driver import RobotState
+from grasp_hal.hal.hand import FINGERS, HandCommand, HandMode, HandState
+from grasp_hal.hal.strain import RAW_SAFE_RANGE, StrainReading
 
 
 @dataclass(frozen=True)

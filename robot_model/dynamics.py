@@ -1,4 +1,5 @@
-"""The controller's own model of the robot: arm and hand only, no world.
+"""The robot's own model: arm and hand only, no world (the controller's and the
+driver's joint servo's).
 
 Built from the same description as the simulated robot, it would serve the
 real WAM unchanged: it knows the kinematics (DH), the dynamics (Barrett's mass
@@ -13,8 +14,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from hal.hand import HandState
-from robot_model.mjcf import FINGERS, robot_mjcf
+from grasp_hal.hal.hand import HandState
+from grasp_hal.robot_model.mjcf import FINGERS, robot_mjcf
 
 
 @dataclass

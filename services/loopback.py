@@ -19,10 +19,10 @@ from __future__ import annotations
 from collections import deque
 from typing import Any
 
-from hal.messages import Mode, StateMsg, decode_command, decode_state, encode_command, encode_state
-from services.driver_core import CoreConfig, DriverCore
-from services.latency import DEFAULT_COMMAND_LATENCY
-from sim_driver.driver import SimDriver
+from grasp_hal.hal.messages import Mode, StateMsg, decode_command, decode_state, encode_command, encode_state
+from grasp_hal.runtime.driver_core import CoreConfig, DriverCore
+from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
+from grasp_hal.sim_driver.driver import SimDriver
 
 
 class Loopback:
@@ -50,7 +50,7 @@ class Loopback:
     def reset(self, **kwargs: Any) -> dict[str, Any]:
         """`sim/reset`: the driver IDLE (frozen, lockstep) with the new trial; the
         engine gets its perceived part, as the controller does from `perception`."""
-        from control.perception import parse_perception
+        from grasp_hal.control.perception import parse_perception
 
         trial = self.core.reset_trial(**kwargs)
         self._state = None

@@ -24,14 +24,14 @@ from typing import Any
 
 import numpy as np
 
-from hal.arm import ArmCommand
-from hal.driver import Driver, Lifecycle, RobotState
-from hal.errors import HalError
-from hal.hand import HandCommand
-from hal.messages import MAX_DQ_REF, CommandMsg, Mode, StateMsg
-from services.latency import CommandDelays, latency_ticks
-from services.replies import RequestError
-from services.safety import SafetyLimits, arm_violation, clamp_torque, force_violation, guard_hand
+from grasp_hal.hal.arm import ArmCommand
+from grasp_hal.hal.driver import Driver, Lifecycle, RobotState
+from grasp_hal.hal.errors import HalError
+from grasp_hal.hal.hand import HandCommand
+from grasp_hal.hal.messages import MAX_DQ_REF, CommandMsg, Mode, StateMsg
+from grasp_hal.runtime.errors import RequestError
+from grasp_hal.runtime.latency import CommandDelays, latency_ticks
+from grasp_hal.runtime.safety import SafetyLimits, arm_violation, clamp_torque, force_violation, guard_hand
 
 log = logging.getLogger(__name__)
 
