@@ -1,7 +1,12 @@
 """The controller's core: one goal at a time, a command every tick.
 
 `Engine.step(state)` is called on every state message and returns the command
-for that tick. With no goal it holds the arm (gravity compensation and a joint
+for that tick. When the driver publishes a state every period, the command is
+Eq. 2's torque (the driver refreshes its damping); when it publishes every
+n-th period (the controller slower than the driver), it is the joint reference
+of Eq. 2 (dq_d, its derivative and K_qd, or the hold's posture and gains),
+which the driver's joint servo tracks every period with the model's computed
+torque (`runtime.joint_servo`). With no goal it holds the arm (gravity compensation and a joint
 PD on the posture latched when the goal ended) and the fingers. A goal is a
 primitive: a generator that receives each state and yields an `Action` (a hand
 velocity screw through Eq. 1-2, or a hold, plus a hand command); it returns an
@@ -25,11 +30,13 @@ from grasp_hal.control.osc import OperationalSpaceController
 from grasp_hal.control.params import ParamError
 from grasp_hal.hal.arm import WAM7_LIMITS, ArmCommand
 from grasp_hal.hal.hand import HandCommand
-from grasp_hal.hal.messages import CommandMsg, Mode, StateMsg
+from grasp_hal.hal.messages import MAX_DDQ_REF, MAX_DQ_REF, CommandMsg, JointReference, Mode, StateMsg
 from grasp_hal.robot_model.dynamics import RobotModel
 
 HOLD_KP = np.array([300.0, 600.0, 200.0, 150.0, 20.0, 20.0, 4.0])
 HOLD_KD = np.array([15.0, 25.0, 8.0, 5.0, 0.8, 0.8, 0.1])
+_ZERO7 = np.zeros(7)
+_ZERO7.setflags(write=False)
 
 
 class EngineError(Exception):
@@ -170,16 +177,22 @@ class Engine:
 
     # ---------------------------------------------------------------- tick
 
+    def _set_period(self, state: StateMsg) -> None:
+        """The controller's period is the driver's: its period times the states' spacing."""
+        dt = state.every * state.period
+        if dt > 0 and dt != self.dt:
+            self.dt = dt
+            self.osc.dt = dt
+
     def step(self, state: StateMsg) -> CommandMsg:
         """The command for this tick."""
         self.last_state = state
+        if state.period > 0 and state.every * state.period != self.dt:
+            self._set_period(state)
+        if state.every > 1:
+            return self._step_servo(state)
         r = state.robot
-        with self._lock:
-            if self._goal is None and self._pending is not None:
-                self._goal, self._pending = self._pending, None
-                self._goal.started_t = r.t
-                self.osc.reset()
-        goal = self._goal
+        goal = self._take_goal(state)
         self.robot.update(r.arm.q, r.arm.dq, r.hand)
         action: Action | None = None
         if goal is not None:
@@ -217,6 +230,54 @@ class Engine:
             arm, damping, dq_ref = ArmCommand(tau=self.robot.bias()), None, None
         return CommandMsg(seq=state.seq, arm=arm, hand=self._hand_cmd, sent_wall=time.time(),
                           damping=damping, dq_ref=dq_ref)
+
+    def _take_goal(self, state: StateMsg) -> Goal | None:
+        with self._lock:
+            if self._goal is None and self._pending is not None:
+                self._goal, self._pending = self._pending, None
+                self._goal.started_t = state.robot.t
+                self.osc.reset()
+        return self._goal
+
+    def _step_servo(self, state: StateMsg) -> CommandMsg:
+        """`step` for a driver that publishes every n-th period: a joint reference."""
+        r = state.robot
+        goal = self._take_goal(state)
+        self.robot.update(r.arm.q, r.arm.dq, r.hand)
+        action = self._advance(goal, state) if goal is not None else None
+        q = r.arm.q
+        tau_ff = _ZERO7
+        ref: JointReference | None = None
+        if action is not None and (action.xdot is not None or action.dq is not None):
+            if action.xdot is not None:
+                dq_d = self.osc.joint_velocity(q, action.xdot, action.point)
+            else:
+                dq_d = np.asarray(action.dq, dtype=float)
+            ddq = self.osc.acceleration(dq_d)
+            self._hold_q = None
+            if action.load is not None and action.xdot is not None:
+                tau_ff = self.robot.jacobian(self.robot.ft_position())[:3].T @ action.load
+            if all(map(math.isfinite, [*dq_d.tolist(), *ddq.tolist(), *np.ravel(tau_ff).tolist()])):
+                ref = JointReference(q=q, dq=np.clip(dq_d, -MAX_DQ_REF, MAX_DQ_REF),
+                                     ddq=np.clip(ddq, -MAX_DDQ_REF, MAX_DDQ_REF),
+                                     kp=_ZERO7, kd=self.osc.gains.k_qd)
+            else:
+                tau_ff = _ZERO7
+        if ref is None:  # hold the latched posture (a non-finite motion holds where it is)
+            if self._hold_q is None or np.abs(self._hold_q - q).max() > 0.2:  # moved (reset)
+                self._hold_q = q.copy()
+            ref = JointReference(q=self._hold_q, dq=_ZERO7, ddq=_ZERO7, kp=HOLD_KP, kd=HOLD_KD)
+        if action is not None and action.hand is not None:
+            self._hand_cmd = action.hand
+        if self._hand_cmd is None or state.mode != Mode.ACTIVE:
+            self._hand_cmd = HandCommand.hold(r.hand)
+        if state.mode != Mode.ACTIVE:
+            self._hold_q = q.copy()
+        lim = WAM7_LIMITS.torque
+        tau_ff = np.minimum(np.maximum(np.asarray(tau_ff, dtype=float), -lim), lim)
+        tau_ff.setflags(write=False)
+        return CommandMsg(seq=state.seq, arm=ArmCommand.trusted(tau_ff), hand=self._hand_cmd,
+                          sent_wall=time.time(), servo=ref)
 
     def _advance(self, goal: Goal, state: StateMsg) -> Action | None:
         outcome: Outcome | None = None

@@ -240,16 +240,21 @@ class OperationalSpaceController:
             dq = dq / scale
         return dq
 
-    def torque(self, q: np.ndarray, dq: np.ndarray, dq_d: np.ndarray) -> np.ndarray:
-        """Eq. 2 (after `robot.update(q, dq, ...)`)."""
+    def acceleration(self, dq_d: np.ndarray) -> np.ndarray:
+        """ddq_d of Eq. 2: the time derivative of successive `dq_d`, low-pass filtered."""
         if self._dq_prev is None:
             self._dq_prev = dq_d.copy()
         raw = (dq_d - self._dq_prev) / self.dt
         a = self.dt / (self.gains.accel_filter + self.dt)
         self._ddq = (1 - a) * self._ddq + a * raw
         self._dq_prev = dq_d.copy()
+        return self._ddq
+
+    def torque(self, q: np.ndarray, dq: np.ndarray, dq_d: np.ndarray) -> np.ndarray:
+        """Eq. 2 (after `robot.update(q, dq, ...)`)."""
+        ddq = self.acceleration(dq_d)
         M = self.robot.mass_matrix()
-        return M @ self._ddq + self.robot.bias() + self.gains.k_qd * (dq_d - dq)
+        return M @ ddq + self.robot.bias() + self.gains.k_qd * (dq_d - dq)
 
     def step(self, q: np.ndarray, dq: np.ndarray, xdot: np.ndarray,
              point: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

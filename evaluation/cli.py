@@ -18,6 +18,7 @@ from grasp_hal.evaluation import resume
 from grasp_hal.evaluation.report import build_report, commit, markdown
 from grasp_hal.evaluation.runner import PAPER_ERROR, Progress, discover, plan, run_all
 from grasp_hal.evaluation.trials import split_of
+from grasp_hal.hal.driver import CONTROL_PERIOD
 from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
 from grasp_hal.services.configs import add_latency_arguments, latency_flags
 
@@ -153,7 +154,8 @@ def main(args: argparse.Namespace) -> int:
               "split": split_of(args.seed),
               "perception_error": err, "baseline": args.baseline, "params": params, "workers": args.workers,
               "command_latency": DEFAULT_COMMAND_LATENCY if args.command_latency is None else args.command_latency,
-              "latency_jitter": args.latency_jitter, "commit": commit()}
+              "latency_jitter": args.latency_jitter,
+              "controller_rate": args.controller_rate or 1.0 / CONTROL_PERIOD, "commit": commit()}
     if args.sweep:
         config["sweep"] = True
     kept: list = []
@@ -180,6 +182,8 @@ def main(args: argparse.Namespace) -> int:
             st = c.driver_status()  # the latency the robots run with (theirs, with --connect)
         config["command_latency"] = st.get("command_latency", 0.0)
         config["latency_jitter"] = st.get("latency_jitter", 0.0)
+        if st.get("controller_period"):
+            config["controller_rate"] = round(1.0 / st["controller_period"], 6)
         t0 = time.monotonic()
         res = run_all(lambda r: Client(connect=[endpoint], robot=r, connect_timeout=10.0), robots, specs,
                       Progress(len(specs)), timeout=args.timeout)
@@ -217,7 +221,7 @@ def main(args: argparse.Namespace) -> int:
         config["robots"], config["in_process"] = [], True
         t0 = time.monotonic()
         results = run_all_in_process(specs, args.workers, config["command_latency"], config["latency_jitter"],
-                                     Progress(len(specs)))
+                                     args.controller_rate, Progress(len(specs)))
         config["trials_wall_s"] = wall = time.monotonic() - t0
         config["trials_per_minute"] = 60.0 * len(results) / wall if wall > 0 else 0.0
     elif args.connect:

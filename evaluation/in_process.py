@@ -20,14 +20,14 @@ _LB: dict[str, Any] = {}
 class LoopbackClient:
     """The few `services.client.Client` calls `run_trial` makes, on a Loopback."""
 
-    def __init__(self, command_latency: float, latency_jitter: float) -> None:
+    def __init__(self, command_latency: float, latency_jitter: float, controller_rate: float | None) -> None:
         from grasp_hal.control.engine import Engine
-        from grasp_hal.runtime.driver_core import CoreConfig
-        from grasp_hal.services.loopback import Loopback
+        from grasp_hal.services.loopback import Loopback, core_config
         from grasp_hal.sim_driver.driver import SimDriver
 
-        self.lb = Loopback(SimDriver(), Engine(), CoreConfig(
-            clock="lockstep", command_latency=command_latency, latency_jitter=latency_jitter))
+        drv = SimDriver()
+        self.lb = Loopback(drv, Engine(), core_config(drv.control_period, command_latency, latency_jitter,
+                                                       controller_rate))
 
     def reset(self, **kwargs: Any) -> dict[str, Any]:
         return self.lb.reset(**kwargs)
@@ -40,8 +40,8 @@ class LoopbackClient:
         return {"pos": pos, "quat": quat}
 
 
-def _init(command_latency: float, latency_jitter: float) -> None:
-    _LB["client"] = LoopbackClient(command_latency, latency_jitter)
+def _init(command_latency: float, latency_jitter: float, controller_rate: float | None) -> None:
+    _LB["client"] = LoopbackClient(command_latency, latency_jitter, controller_rate)
 
 
 def _one(spec: TrialSpec) -> TrialResult:
@@ -51,10 +51,12 @@ def _one(spec: TrialSpec) -> TrialResult:
 
 
 def run_all_in_process(specs: Sequence[TrialSpec], workers: int, command_latency: float,
-                       latency_jitter: float, progress: Progress | None = None) -> list[TrialResult]:
+                       latency_jitter: float, controller_rate: float | None = None,
+                       progress: Progress | None = None) -> list[TrialResult]:
     """Every spec on `workers` processes; the results in the specs' order."""
     out: list[TrialResult] = []
-    with ProcessPoolExecutor(workers, initializer=_init, initargs=(command_latency, latency_jitter)) as ex:
+    init = (command_latency, latency_jitter, controller_rate)
+    with ProcessPoolExecutor(workers, initializer=_init, initargs=init) as ex:
         for res in ex.map(_one, specs):
             out.append(res)
             if progress is not None:

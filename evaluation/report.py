@@ -92,7 +92,8 @@ def markdown(report: dict[str, Any]) -> str:
     cfg = report.get("config", {})
     if "split" in cfg or "command_latency" in cfg:
         lines.insert(0, f"seed {cfg.get('seed')} ({cfg.get('split', '?')} trials), command latency "
-                        f"{cfg.get('command_latency', 0.0):g} s, jitter {cfg.get('latency_jitter', 0.0):g}\n")
+                        f"{cfg.get('command_latency', 0.0):g} s, jitter {cfg.get('latency_jitter', 0.0):g}, "
+                        f"controller {cfg.get('controller_rate', 500.0):g} Hz\n")
     for o in report["objects"]:
         fails = ", ".join(f"{k} {v}" for k, v in sorted(o["failures_by_stage"].items())) or "-"
         row = (f"| {o['name']} | {o['trials']} | {100 * o['success_rate']:.0f} % | "

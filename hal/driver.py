@@ -19,6 +19,8 @@ from .force_torque import ForceTorqueSensor, Wrench
 from .hand import Hand, HandState
 from .strain import StrainGauges, StrainReading
 
+#: The WAM's control period [s]: its pucks' 500 Hz loop.
+CONTROL_PERIOD = 0.002
 
 class Lifecycle(Enum):
     UNCONFIGURED = "unconfigured"
@@ -49,7 +51,7 @@ class Driver(abc.ABC):
     hand: Hand
     ft: ForceTorqueSensor
     strain: StrainGauges
-    control_period: float = 0.002
+    control_period: float = CONTROL_PERIOD
 
     def __init__(self) -> None:
         self._lifecycle = Lifecycle.UNCONFIGURED

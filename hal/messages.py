@@ -28,6 +28,9 @@ from .strain import RAW_MAX, RAW_MIN, StrainReading
 SCHEMA_VERSION = 1
 #: Largest joint velocity a command's `dq` may carry [rad/s]: 4x the driver's trip.
 MAX_DQ_REF = 10.0
+#: Largest joint acceleration a joint reference may carry [rad/s^2]: the WAM's joints
+#: reach their 2.5 rad/s trip from rest within 25 ms at it.
+MAX_DDQ_REF = 100.0
 #: Largest message the codecs accept [bytes]; a state is about 600 bytes.
 MAX_MESSAGE_BYTES = 1 << 20
 
@@ -51,10 +54,49 @@ class StateMsg:
     cmd_seq: int = -1  # seq of the last command applied
     missed: int = 0  # ticks without a fresh command since start
     clamped: int = 0  # commands clamped by the driver's limits since start
+    #: the driver's control period [s] (0: not said) and how many of them pass between
+    #: two published states: the controller's period is ``every * period``
+    period: float = 0.0
+    every: int = 1
 
     @property
     def t(self) -> float:
         return self.robot.t
+
+
+@dataclass(frozen=True)
+class JointReference:
+    """A joint reference for the driver's joint servo (`runtime.joint_servo`), at the
+    time of the state the command answers: the servo carries it forward in time
+    (constant acceleration) and tracks it with the model's computed torque and these
+    gains, every driver period until the next one comes.
+
+    Attributes (7 values each):
+        q: joint angles [rad]; dq: joint velocities [rad/s]; ddq: accelerations [rad/s^2].
+        kp: stiffness [N m/rad] (0: a velocity servo); kd: damping [N m s/rad].
+    """
+
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("q", "dq", "ddq", "kp", "kd"):
+            v = getattr(self, name)
+            if np.shape(v) != (N_JOINTS,) or not np.all(np.isfinite(v)):
+                raise ValueError(f"JointReference.{name}: expected {N_JOINTS} finite values")
+        if min(self.kp) < 0 or min(self.kd) < 0:
+            raise ValueError("JointReference: kp and kd must be >= 0")
+        if max(map(abs, self.dq)) > MAX_DQ_REF:
+            raise ValueError(f"JointReference.dq: joint velocities beyond +-{MAX_DQ_REF:g} rad/s")
+        if max(map(abs, self.ddq)) > MAX_DDQ_REF:
+            raise ValueError(f"JointReference.ddq: accelerations beyond +-{MAX_DDQ_REF:g} rad/s^2")
+
+    def to_map(self) -> dict[str, list[float]]:
+        return {"q": self.q.tolist(), "dq": self.dq.tolist(), "ddq": self.ddq.tolist(),
+                "kp": self.kp.tolist(), "kd": self.kd.tolist()}
 
 
 @dataclass(frozen=True)
@@ -69,6 +111,10 @@ class CommandMsg:
     arm with the velocity it has now, not the one it had when the command was
     computed (a delayed velocity loop on the light wrist joints oscillates).
     With a fresh command ``dq_now == dq_ref`` and the torque is applied as sent.
+
+    `servo` (instead of `damping` and `dq_ref`): a joint reference the driver's joint
+    servo tracks every period until the next command; `arm.tau` is then the torque
+    beyond the robot's model (a held payload's weight), added to the servo's.
     """
 
     seq: int  # the state seq this command answers
@@ -78,10 +124,13 @@ class CommandMsg:
     extra: dict[str, Any] = field(default_factory=dict)
     damping: np.ndarray | None = None  # joint velocity feedback gains in arm.tau [N m s/rad]
     dq_ref: np.ndarray | None = None  # the joint velocities that feedback used [rad/s]
+    servo: JointReference | None = None
 
     def __post_init__(self) -> None:
         if (self.damping is None) != (self.dq_ref is None):
             raise ValueError("CommandMsg: damping and dq_ref go together (both or neither)")
+        if self.servo is not None and self.damping is not None:
+            raise ValueError("CommandMsg: a joint reference (servo) carries its own damping: no damping/dq_ref")
         if self.damping is not None and self.dq_ref is not None and not (
                 np.shape(self.damping) == np.shape(self.dq_ref) == (N_JOINTS,)):
             raise ValueError(f"CommandMsg: damping and dq_ref need {N_JOINTS} values each")
@@ -117,6 +166,8 @@ def encode_state(msg: StateMsg) -> bytes:
                 "status": [int(s) for s in r.hand.status],
             },
             "ft": {"force": r.ft.force.tolist(), "torque": r.ft.torque.tolist()},
+            "period": msg.period,
+            "every": msg.every,
         }
     )
 
@@ -126,6 +177,8 @@ def _arm_body(msg: CommandMsg) -> dict[str, Any]:
     if msg.damping is not None and msg.dq_ref is not None:
         arm["kd"] = msg.damping.tolist()
         arm["dq"] = msg.dq_ref.tolist()
+    if msg.servo is not None:
+        arm["servo"] = msg.servo.to_map()
     return arm
 
 
@@ -273,6 +326,7 @@ def _state_fast(d: dict[str, Any]) -> StateMsg | None:
         seq = d["seq"]
         reason, cmd_seq = d.get("reason", ""), d.get("cmd_seq", -1)
         missed, clamped = d.get("missed", 0), d.get("clamped", 0)
+        period, every = d.get("period", 0.0), d.get("every", 1)
     except (KeyError, TypeError):  # a missing field, an unhashable mode
         return None
     if mode is None:
@@ -281,8 +335,8 @@ def _state_fast(d: dict[str, Any]) -> StateMsg | None:
                  (force, 3), (torque, 3)):
         if type(x) is not list or len(x) != n:
             return None
-    flat = [*q, *dq, *tau, *inner, *outer, *force, *torque, t, spread]
-    if not (_NUMBER_TYPES.issuperset(map(type, flat)) and all(map(math.isfinite, flat))):
+    flat = [*q, *dq, *tau, *inner, *outer, *force, *torque, t, spread, period]
+    if not (_NUMBER_TYPES.issuperset(map(type, flat)) and all(map(math.isfinite, flat))) or period < 0:
         return None
     if not (_ints_in(strain, N_FINGERS, RAW_MIN, RAW_MAX) and _ints_in(status, N_MOTORS, 0, 3)
             and type(breakaway) is list and len(breakaway) == N_FINGERS
@@ -290,7 +344,7 @@ def _state_fast(d: dict[str, Any]) -> StateMsg | None:
         return None
     if type(reason) is not str:
         return None
-    for x, lo in ((seq, 0), (cmd_seq, None), (missed, 0), (clamped, 0)):
+    for x, lo in ((seq, 0), (cmd_seq, None), (missed, 0), (clamped, 0), (every, 1)):
         if type(x) is not int or (lo is not None and x < lo):
             return None
     robot = trusted(
@@ -303,7 +357,7 @@ def _state_fast(d: dict[str, Any]) -> StateMsg | None:
         ft=Wrench.trusted(force=_frozen_array(force), torque=_frozen_array(torque)),
     )
     return trusted(StateMsg, seq=seq, mode=mode, robot=robot, reason=reason, cmd_seq=cmd_seq,
-                   missed=missed, clamped=clamped)
+                   missed=missed, clamped=clamped, period=float(period), every=every)
 
 
 def _state_checked(d: dict[str, Any]) -> StateMsg:
@@ -377,6 +431,8 @@ def _state_msg(d: dict[str, Any], mode: Any, robot: RobotState) -> StateMsg:
         cmd_seq=as_int(d.get("cmd_seq", -1), "state.cmd_seq"),
         missed=as_int(d.get("missed", 0), "state.missed", 0),
         clamped=as_int(d.get("clamped", 0), "state.clamped", 0),
+        period=as_float(d.get("period", 0.0), "state.period", 0.0),
+        every=as_int(d.get("every", 1), "state.every", 1),
     )
 
 
@@ -406,6 +462,8 @@ def _command_fast(d: dict[str, Any]) -> CommandMsg | None:
         return None
     sent_wall = d.get("sent_wall", 0.0)
     extra = d.get("extra", {})
+    if "servo" in arm:
+        return None  # a joint reference: `_command_checked` decodes and names its fields
     damped = "kd" in arm or "dq" in arm
     kd = arm.get("kd") if damped else None
     dq = arm.get("dq") if damped else None
@@ -465,6 +523,21 @@ def _command_checked(d: dict[str, Any]) -> CommandMsg:
             raise MessageError("command.arm.kd: must be >= 0")
         if max(map(abs, dq_ref.tolist())) > MAX_DQ_REF:
             raise MessageError(f"command.arm.dq: joint velocities beyond +-{MAX_DQ_REF:g} rad/s")
+    servo = None
+    if "servo" in arm:
+        if damping is not None:
+            raise MessageError("command.arm: a servo reference carries its own kd; no kd/dq beside it")
+        s = as_map(arm["servo"], "command.arm.servo")
+        vec = {k: as_vector(field_of(s, k, "command.arm.servo"), N_JOINTS, f"command.arm.servo.{k}")
+               for k in ("q", "dq", "ddq", "kp", "kd")}
+        for k in ("kp", "kd"):
+            if min(vec[k].tolist()) < 0:
+                raise MessageError(f"command.arm.servo.{k}: must be >= 0")
+        if max(map(abs, vec["dq"].tolist())) > MAX_DQ_REF:
+            raise MessageError(f"command.arm.servo.dq: joint velocities beyond +-{MAX_DQ_REF:g} rad/s")
+        if max(map(abs, vec["ddq"].tolist())) > MAX_DDQ_REF:
+            raise MessageError(f"command.arm.servo.ddq: accelerations beyond +-{MAX_DDQ_REF:g} rad/s^2")
+        servo = trusted(JointReference, **vec)
     # checked here as the HAL constructors would: built `trusted`, not checked twice
     return CommandMsg(
         seq=as_int(field_of(d, "seq", "command"), "command.seq", 0),
@@ -481,6 +554,7 @@ def _command_checked(d: dict[str, Any]) -> CommandMsg:
         extra=extra if isinstance(extra, dict) else {},
         damping=damping,
         dq_ref=dq_ref,
+        servo=servo,
     )
 
 

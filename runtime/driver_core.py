@@ -30,12 +30,42 @@ from grasp_hal.hal.errors import HalError
 from grasp_hal.hal.hand import HandCommand
 from grasp_hal.hal.messages import MAX_DQ_REF, CommandMsg, Mode, StateMsg
 from grasp_hal.runtime.errors import RequestError
+from grasp_hal.runtime.joint_servo import JointServo
 from grasp_hal.runtime.latency import CommandDelays, latency_ticks
-from grasp_hal.runtime.safety import SafetyLimits, arm_violation, clamp_torque, force_violation, guard_hand
+from grasp_hal.runtime.safety import (
+    SafetyLimits,
+    arm_violation,
+    clamp_torque,
+    force_violation,
+    guard_hand,
+)
 
 log = logging.getLogger(__name__)
 
 CLOCKS = ("realtime", "lockstep")
+#: The watchdog at the WAM's 500 Hz, with the controller at the same rate [s]: five
+#: periods, twice the worst state -> command latency `grasp-hal bench loop` measures.
+WATCHDOG = 0.010
+
+
+def state_every(controller_rate: float | None, period: float) -> int:
+    """Driver periods between two states for a controller at `controller_rate` [Hz]
+    (None: every period); ValueError unless the rate divides the driver's."""
+    if controller_rate is None:
+        return 1
+    n = 1.0 / (controller_rate * period)
+    if abs(n - round(n)) > 1e-6 or round(n) < 1:
+        raise ValueError(
+            f"controller_rate: {controller_rate:g} Hz, expected the driver's {1 / period:g} Hz divided by a "
+            f"whole number (e.g. {1 / period:g}, {1 / (2 * period):g}, {1 / (5 * period):g})"
+        )
+    return int(round(n))
+
+
+def default_watchdog(control_period: float, state_every: int) -> float:
+    """The watchdog [s] for a controller answering every `state_every`-th period: `WATCHDOG`
+    plus the periods the controller's slower rate adds between two commands."""
+    return WATCHDOG + (state_every - 1) * control_period
 
 
 @dataclass(frozen=True)
@@ -51,14 +81,22 @@ class CoreConfig:
             time t acts from t + command_latency on, in whole periods (rounded up);
             0 for a real robot, whose latency is real.
         latency_jitter: probability that a command acts one period later still.
+        state_every: a state is published every this many periods (the controller's
+            period in driver periods); between two commands the joint servo, or the
+            refreshed damping of a torque command, carries the arm.
+        servo_extrapolation: longest time the joint servo carries a reference forward
+            [s]; None: the controller's period plus the latency plus one period, so a
+            command one period late is still bridged.
     """
 
     clock: str = "realtime"
     control_period: float = 0.002
-    watchdog: float = 0.010
+    watchdog: float = WATCHDOG
     limits: SafetyLimits = field(default_factory=SafetyLimits)
     command_latency: float = 0.0
     latency_jitter: float = 0.0
+    state_every: int = 1
+    servo_extrapolation: float | None = None
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
@@ -75,13 +113,22 @@ class CoreConfig:
         lat, jit = self.command_latency, self.latency_jitter
         if isinstance(lat, bool) or not isinstance(lat, (int, float)) or not math.isfinite(lat) or lat < 0:
             raise ValueError(f"command_latency: expected a number of seconds >= 0, got {lat!r}")
-        # the watchdog must outlast a late command: the latency, a jittered period and one more
-        most = (self.watchdog_ticks - 2) * self.control_period
+        n = self.state_every
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 100:
+            raise ValueError(f"state_every: expected a whole number of periods in 1..100, got {n!r}")
+        # the watchdog must outlast a late command: the controller's period, the latency and
+        # a jittered period
+        most = (self.watchdog_ticks - n - 1) * self.control_period
         if self.latency_ticks * self.control_period > most + 1e-12:
             raise ValueError(
-                f"command_latency: {lat} s, expected at most {most:g} s "
-                f"(the watchdog {self.watchdog:g} s less two periods)"
+                f"command_latency: {lat} s, expected at most {max(most, 0.0):g} s (the watchdog "
+                f"{self.watchdog:g} s less the controller's period, {n} period(s), and one period)"
             )
+        ex = self.servo_extrapolation
+        if ex is not None and (isinstance(ex, bool) or not isinstance(ex, (int, float))
+                               or not math.isfinite(ex) or not 0 <= ex <= self.watchdog):
+            raise ValueError(
+                f"servo_extrapolation: expected seconds in [0, the watchdog {self.watchdog:g}], got {ex!r}")
         if isinstance(jit, bool) or not isinstance(jit, (int, float)) or not 0.0 <= jit < 1.0:
             raise ValueError(f"latency_jitter: expected a probability in [0, 1), got {jit!r}")
 
@@ -92,6 +139,13 @@ class CoreConfig:
     @property
     def watchdog_ticks(self) -> int:
         return max(1, round(self.watchdog / self.control_period))
+
+    @property
+    def extrapolation(self) -> float:
+        """The joint servo's longest extrapolation [s] (`servo_extrapolation` or its default)."""
+        if self.servo_extrapolation is not None:
+            return float(self.servo_extrapolation)
+        return (self.state_every + self.latency_ticks + 1) * self.control_period
 
 
 @dataclass
@@ -131,6 +185,9 @@ class DriverCore:
         self.delays = CommandDelays(config.latency_ticks, config.latency_jitter)
         self._inbox: list[CommandMsg] = []  # received, not yet due (ascending seq)
         self.trial: dict[str, Any] | None = None
+        #: tracks the joint references of servo commands (the robot's own model, no world)
+        self.servo = JointServo(config.control_period, config.extrapolation)
+        self.every = config.state_every
         self.last_robot = driver.read()
 
     # ------------------------------------------------------------ requests
@@ -160,6 +217,7 @@ class DriverCore:
         self._ticks_without = 0
         self._last_hand = None
         self._last_arm = None
+        self.servo.clear()
         self._inbox.clear()
         return {"mode": self.mode.value, "armed_at": self.arm_seq}
 
@@ -215,6 +273,7 @@ class DriverCore:
 
     def _enter(self, mode: Mode, reason: str) -> None:
         if mode != Mode.ACTIVE:
+            self.servo.clear()
             try:
                 self.driver.deactivate()  # latches the hold at the measured position
             except Exception as exc:
@@ -232,7 +291,13 @@ class DriverCore:
 
     def needed_seq(self) -> int:
         """The state whose command the next period applies (lockstep waits for it)."""
-        return self.delays.needed(self.seq)
+        return self.delays.needed(self.seq, self.every, self.arm_seq)
+
+    def publishes(self, seq: int) -> bool:
+        """Whether state `seq` goes to the controller: every `state_every`-th one counted
+        from the last arm (whose first state is one), so that a trial does not depend on
+        how many frozen IDLE periods passed before it."""
+        return (seq - self.arm_seq) % self.every == 0
 
     def receive(self, cmds: CommandMsg | Sequence[CommandMsg] | None) -> None:
         """Take commands into the inbox, in seq order; one answering a state before the
@@ -320,6 +385,8 @@ class DriverCore:
             cmd_seq=self.cmd_seq,
             missed=self.count.missed,
             clamped=self.count.clamped,
+            period=self.config.control_period,
+            every=self.every,
         )
 
     def _apply(self, cmd: CommandMsg | None, now: float) -> None:
@@ -343,7 +410,10 @@ class DriverCore:
             elif clamped:
                 self.count.clamped += 1
         if not fresh:
-            self.count.missed += 1
+            # between two states the controller answers, the held command carries the arm:
+            # a tick is missed only when the command it needs is not there
+            if self.every == 1 or self.cmd_seq < self.needed_seq() >= self.arm_seq:
+                self.count.missed += 1
             self._ticks_without += 1
             if self._watchdog_expired(now):
                 ms = (
@@ -358,7 +428,12 @@ class DriverCore:
             return
         assert cmd is not None and tau is not None
         held = None  # (clamped torque, damping, dq_ref) for the ticks until the next one
-        if cmd.damping is not None and cmd.dq_ref is not None:
+        servo = cmd.servo
+        if servo is not None:
+            tau, over = self._servo_start(cmd, tau)
+            if over and not clamped:
+                self.count.clamped += 1
+        elif cmd.damping is not None and cmd.dq_ref is not None:
             # the decoder refused kd < 0 and |dq| > MAX_DQ_REF; a command built in this
             # process is held to the same here
             kd = np.clip(cmd.damping, 0.0, self.config.limits.max_damping)
@@ -373,6 +448,8 @@ class DriverCore:
                 self._sent_hand = None
             self.driver.arm.command_torque(ArmCommand.trusted(tau))  # clamp_torque checked it
             self._last_arm = held  # clamp_torque's and np.clip's arrays: not the sender's
+            if servo is None:
+                self.servo.clear()
             self._last_hand = cmd.hand
             self._command_hand(cmd.hand)
             if cmd.extra.get("tare") is True:
@@ -394,12 +471,46 @@ class DriverCore:
         out, clamped = clamp_torque(tau + kd * (dq_ref - r.arm.dq), self.config.limits)
         return (tau, False) if out is None else (out, clamped)
 
+    def _servo_start(self, cmd: CommandMsg, tau_ff: np.ndarray) -> tuple[np.ndarray, bool]:
+        """A servo command: its reference (gains clamped to the limits) and feedforward
+        `tau_ff` (clamped) set, and this period's torque; whether a clamp cut anything."""
+        ref = cmd.servo
+        assert ref is not None
+        lim = self.config.limits
+        kp = np.minimum(ref.kp, lim.max_stiffness)
+        kd = np.minimum(ref.kd, lim.max_damping)
+        over = bool((kp != ref.kp).any() or (kd != ref.kd).any())
+        if over:
+            ref = type(ref)(q=ref.q, dq=ref.dq, ddq=ref.ddq, kp=kp, kd=kd)
+        self.servo.set(ref, tau_ff, cmd.seq)
+        tau, cut = self._servo_torque()
+        return tau, over or cut
+
+    def _servo_torque(self) -> tuple[np.ndarray, bool]:
+        """The joint servo's torque for the next period, clamped; whether the clamp cut it
+        (a non-finite torque, from a model fed a broken state, is gravity compensation)."""
+        r = self.last_robot
+        assert r is not None
+        tau, clamped = clamp_torque(self.servo.torque(r, self.seq), self.config.limits)
+        if tau is None:
+            self.count.nonfinite += 1
+            tau, clamped = clamp_torque(self.servo.model.gravity(r.arm.q, r.hand), self.config.limits)
+        assert tau is not None
+        return tau, clamped
+
     def _refresh_arm(self) -> None:
-        """Between fresh commands: the held torque with its damping refreshed."""
-        if self._last_arm is None or self.driver.lifecycle is not Lifecycle.ACTIVE:
+        """Between fresh commands: the joint servo's torque, or the held torque with its
+        damping refreshed."""
+        if self.driver.lifecycle is not Lifecycle.ACTIVE:
+            return
+        if self.servo.active:
+            tau = self._servo_torque()[0]
+        elif self._last_arm is not None:
+            tau = self._damped(*self._last_arm)[0]
+        else:
             return
         try:
-            self.driver.arm.command_torque(ArmCommand.trusted(self._damped(*self._last_arm)[0]))
+            self.driver.arm.command_torque(ArmCommand.trusted(tau))
         except Exception as exc:
             self.fault(f"command failed: {type(exc).__name__}: {exc}")
 
@@ -449,6 +560,9 @@ class DriverCore:
             "command_latency": self.config.command_latency,
             "latency_ticks": self.config.latency_ticks,
             "latency_jitter": self.config.latency_jitter,
+            "state_every": self.every,
+            "controller_period": self.every * self.config.control_period,
+            "servo_extrapolation": self.config.extrapolation,
             "ticks": c.ticks,
             "applied": c.applied,
             "missed": c.missed,

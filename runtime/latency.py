@@ -82,7 +82,9 @@ class CommandDelays:
         """Whether the command answering state `seq` acts in the period after state `now_seq`."""
         return seq + self.delay(seq) <= now_seq
 
-    def needed(self, now_seq: int) -> int:
-        """The state whose command the period after state `now_seq` applies: the newest due."""
+    def needed(self, now_seq: int, every: int = 1, phase: int = 0) -> int:
+        """The state whose command the period after state `now_seq` applies: the newest due
+        of the states published (every `every`-th seq from `phase` on)."""
         k = now_seq - self.ticks
-        return k if self.due(k, now_seq) else k - 1
+        k -= (k - phase) % every
+        return k if self.due(k, now_seq) else k - every

@@ -33,6 +33,9 @@ class SafetyLimits:
         max_damping: largest joint velocity feedback gain a command may ask the
             driver to refresh every tick [N m s/rad]; larger gains are clamped
             (K dt / I must stay well under 2 for the lightest wrist inertia).
+        max_stiffness: largest joint stiffness a joint reference may ask the driver's
+            servo for [N m/rad]; larger gains are clamped (three times the controller's
+            hold gains: K dt^2 / I stays well under 1 for the lightest wrist inertia).
     """
 
     joints: JointLimits = field(default_factory=lambda: WAM7_LIMITS)
@@ -42,6 +45,9 @@ class SafetyLimits:
     strain_range: tuple[int, int] = RAW_SAFE_RANGE
     max_damping: np.ndarray = field(
         default_factory=lambda: np.array([100.0, 100.0, 50.0, 50.0, 10.0, 10.0, 2.5])
+    )
+    max_stiffness: np.ndarray = field(
+        default_factory=lambda: np.array([900.0, 1800.0, 600.0, 450.0, 60.0, 60.0, 12.0])
     )
 
     def __post_init__(self) -> None:
@@ -58,6 +64,11 @@ class SafetyLimits:
         if kd.shape != (7,) or not np.all(np.isfinite(kd)) or np.any(kd < 0):
             raise ValueError(
                 f"safety.max_damping: expected 7 finite gains >= 0, got {self.max_damping!r}"
+            )
+        kp = np.asarray(self.max_stiffness, dtype=float)
+        if kp.shape != (7,) or not np.all(np.isfinite(kp)) or np.any(kp < 0):
+            raise ValueError(
+                f"safety.max_stiffness: expected 7 finite gains >= 0, got {self.max_stiffness!r}"
             )
         lo, hi = self.strain_range
         if not 0 <= lo < hi <= 4095:

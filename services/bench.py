@@ -39,6 +39,7 @@ import threading
 import time
 from typing import Any
 
+from grasp_hal.runtime.driver_core import state_every
 from grasp_hal.services.stats import summarize
 from grasp_hal.services.zenoh_config import ZenohConfig, free_port, open_session
 
@@ -56,7 +57,7 @@ def sim_timing(rate: float) -> tuple[float, float]:
 
 def run_loop(
     rate: float, seconds: float, child_mode: str = "peer", nice: int = 0,
-    command_latency: float | None = None, latency_jitter: float = 0.0,
+    command_latency: float | None = None, latency_jitter: float = 0.0, controller_rate: float | None = None,
 ) -> dict[str, Any]:
     from grasp_hal.services.client import Client
     from grasp_hal.services.supervisor import Supervisor, SupervisorConfig
@@ -69,10 +70,11 @@ def run_loop(
         child_mode=child_mode,
         log_level="WARNING",
         driver_config={"control_period": period, "timestep": timestep},
-        watchdog_ms=max(10.0, 5 * period * 1e3),
+        watchdog_ms=max(10.0, 5 * period * 1e3) + (state_every(controller_rate, period) - 1) * period * 1e3,
         nice=nice,
         command_latency=command_latency,
         latency_jitter=latency_jitter,
+        controller_rate=controller_rate,
     )
     sup = Supervisor(cfg)
     try:
@@ -152,9 +154,9 @@ def run_pingpong(rate: float, seconds: float, size: int = 480, nice: int = 0) ->
 
 def bench_loop(
     rate: float, seconds: float, child_mode: str = "peer", nice: int = 0,
-    command_latency: float | None = None, latency_jitter: float = 0.0,
+    command_latency: float | None = None, latency_jitter: float = 0.0, controller_rate: float | None = None,
 ) -> dict[str, Any]:
-    loop = run_loop(rate, seconds, child_mode, nice, command_latency, latency_jitter)
+    loop = run_loop(rate, seconds, child_mode, nice, command_latency, latency_jitter, controller_rate)
     floor = run_pingpong(rate, seconds, nice=nice)
     return {"loop": loop, "zenoh_pingpong": floor}
 
@@ -164,7 +166,7 @@ def bench_loop(
 
 def run_lockstep(object_name: str, seed: int, child_mode: str = "peer", nice: int = 0,
                  timeout: float = 600.0, command_latency: float | None = None,
-                 latency_jitter: float = 0.0) -> dict[str, Any]:
+                 latency_jitter: float = 0.0, controller_rate: float | None = None) -> dict[str, Any]:
     """One pick-and-place on the lockstep clock through the processes."""
     from grasp_hal.services.client import Client
     from grasp_hal.services.supervisor import Supervisor, SupervisorConfig
@@ -172,7 +174,8 @@ def run_lockstep(object_name: str, seed: int, child_mode: str = "peer", nice: in
     ep = f"tcp/127.0.0.1:{free_port()}"
     cfg = SupervisorConfig(listen=(ep,), clock="lockstep", child_mode=child_mode, log_level="WARNING",
                            driver_config={"object": object_name}, nice=nice,
-                           command_latency=command_latency, latency_jitter=latency_jitter)
+                           command_latency=command_latency, latency_jitter=latency_jitter,
+                           controller_rate=controller_rate)
     sup = Supervisor(cfg)
     try:
         sup.start()
@@ -206,11 +209,13 @@ def run_lockstep(object_name: str, seed: int, child_mode: str = "peer", nice: in
         "lockstep_missed": st.get("lockstep_missed"),
         "command_latency_s": st.get("command_latency"),
         "latency_jitter": st.get("latency_jitter"),
+        "controller_period_s": st.get("controller_period"),
     }
 
 
 def run_in_process(object_name: str, seed: int, primitive: str = "pick_and_place",
-                   command_latency: float | None = None, latency_jitter: float = 0.0) -> dict[str, Any]:
+                   command_latency: float | None = None, latency_jitter: float = 0.0,
+                   controller_rate: float | None = None) -> dict[str, Any]:
     """The same trial in one process, on the service's lockstep path without any
     transport (`sim_driver.loopback.Loopback`: the driver's `DriverCore`, the messages
     encoded and decoded, `Engine.step`, in the processes' order): the driver's side
@@ -220,15 +225,14 @@ def run_in_process(object_name: str, seed: int, primitive: str = "pick_and_place
     import mujoco
 
     from grasp_hal.control.engine import Engine
-    from grasp_hal.runtime.driver_core import CoreConfig
     from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
-    from grasp_hal.services.loopback import Loopback
+    from grasp_hal.services.loopback import Loopback, core_config
     from grasp_hal.sim_driver import driver as sim_driver_module
     from grasp_hal.sim_driver.driver import SimDriver
 
     latency = DEFAULT_COMMAND_LATENCY if command_latency is None else command_latency
-    lb = Loopback(SimDriver(object=object_name), Engine(),
-                  CoreConfig(clock="lockstep", command_latency=latency, latency_jitter=latency_jitter))
+    drv = SimDriver(object=object_name)
+    lb = Loopback(drv, Engine(), core_config(drv.control_period, latency, latency_jitter, controller_rate))
     lb.reset(object=object_name, seed=seed)
     pc = time.perf_counter
     physics = [0.0]
@@ -286,11 +290,12 @@ def run_in_process(object_name: str, seed: int, primitive: str = "pick_and_place
 
 def bench_lockstep(object_name: str = "hammer", seed: int = 1, child_mode: str = "peer",
                    nice: int = 0, pingpong_seconds: float = 10.0, command_latency: float | None = None,
-                   latency_jitter: float = 0.0) -> dict[str, Any]:
+                   latency_jitter: float = 0.0, controller_rate: float | None = None) -> dict[str, Any]:
     """`grasp-hal bench lockstep`: the service's lockstep speed beside its floors."""
     lock = run_lockstep(object_name, seed, child_mode, nice, command_latency=command_latency,
-                        latency_jitter=latency_jitter)
-    alone = run_in_process(object_name, seed, command_latency=command_latency, latency_jitter=latency_jitter)
+                        latency_jitter=latency_jitter, controller_rate=controller_rate)
+    alone = run_in_process(object_name, seed, command_latency=command_latency, latency_jitter=latency_jitter,
+                           controller_rate=controller_rate)
     floor = run_pingpong(0.0, pingpong_seconds, nice=nice)
     period_us = alone["control_period_s"] * 1e6
     rtt = (floor.get("rtt_us") or {}).get("p50")

@@ -91,6 +91,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         zenoh_config_file=zenoh_file,
         child_mode=child_mode,
         watchdog_ms=args.watchdog_ms,
+        controller_rate=args.controller_rate,
         command_latency=args.command_latency,
         latency_jitter=args.latency_jitter,
         log_level=args.log,
@@ -276,10 +277,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if args.bench == "lockstep":
         result = bench_lockstep(args.object, args.seed, args.child_mode, args.nice, args.pingpong_seconds,
-                                command_latency=args.command_latency, latency_jitter=args.latency_jitter)
+                                command_latency=args.command_latency, latency_jitter=args.latency_jitter,
+                                controller_rate=args.controller_rate)
     else:
         result = bench_loop(args.rate, args.seconds, args.child_mode, args.nice,
-                            command_latency=args.command_latency, latency_jitter=args.latency_jitter)
+                            command_latency=args.command_latency, latency_jitter=args.latency_jitter,
+                            controller_rate=args.controller_rate)
     _print(result)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2), encoding="utf-8")
@@ -304,6 +307,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         video=args.video,
         command_latency=args.command_latency,
         latency_jitter=args.latency_jitter,
+        controller_rate=args.controller_rate,
         as_json=args.json,
     )
 
@@ -359,7 +363,9 @@ def add_commands(sub: Any) -> None:
                         '"child_mode": "client"} (paths relative to it), e.g. deploy/secure.json')
     p.add_argument("--record", metavar="FILE.mcap", help="record state, commands and events to MCAP")
     p.add_argument("--object", help="sim: object placed in the scene at start")
-    p.add_argument("--watchdog-ms", type=float, default=10.0, help="command watchdog [ms]")
+    p.add_argument("--watchdog-ms", type=float, default=None,
+                   help="command watchdog [ms] (default 10 at the controller's default rate, plus the "
+                        "controller's extra periods when it runs slower)")
     add_latency_arguments(p)
     p.add_argument(
         "--child-mode",

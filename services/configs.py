@@ -111,7 +111,10 @@ def node_entry(argv: list[str] | None, prog: str, doc: str | None, cls: type[T],
 
 def add_latency_arguments(p: Any) -> None:
     """``--command-latency S`` and ``--latency-jitter P``: the simulated command latency
-    (`services.latency`); the default is the sim's, one control period."""
+    (`runtime.latency`), the default the sim's, one control period; and ``--controller-rate HZ``."""
+    p.add_argument("--controller-rate", type=float, default=None, metavar="HZ",
+                   help="the controller's rate: the driver's 500 Hz divided by a whole number "
+                        "(default: 500); slower, the driver's joint servo carries the arm between commands")
     p.add_argument("--command-latency", type=float, default=None, metavar="S",
                    help="sim: the command answering the state of time t acts from t + S on, in whole "
                         "periods (default: one period, 0.002 s, as measured on the realtime clock; "
@@ -128,4 +131,6 @@ def latency_flags(args: Any) -> list[str]:
         out += ["--command-latency", repr(float(args.command_latency))]
     if getattr(args, "latency_jitter", 0.0):
         out += ["--latency-jitter", repr(float(args.latency_jitter))]
+    if getattr(args, "controller_rate", None) is not None:
+        out += ["--controller-rate", repr(float(args.controller_rate))]
     return out

@@ -226,21 +226,24 @@ class ControllerNode:
             # not depend on a message lost on the way)
             if prev.seq - LOCKSTEP_WINDOW < state.seq <= prev.seq:
                 return  # an older state, not one we answered lately: never step backwards
-            if state.seq > prev.seq + 1 and state.mode == Mode.ACTIVE and state.seq - prev.seq < LOCKSTEP_WINDOW:
+            # (the driver publishes every `every`-th state: the controller's own period)
+            if (state.seq > prev.seq + state.every and state.mode == Mode.ACTIVE
+                    and state.seq - prev.seq < LOCKSTEP_WINDOW):
                 if not self._early:
                     self._early_until = t + LOCKSTEP_GAP_WAIT_S
                 self._early[state.seq] = (raw, state, t)
                 return
         self._step(raw, state, t)
         if self._early:
-            while self._early and min(self._early) == self.last_state.seq + 1:  # type: ignore[union-attr]
+            while self._early and min(self._early) <= self.last_state.seq + self.last_state.every:  # type: ignore[union-attr]
                 raw, state, t = self._early.pop(min(self._early))
                 self._step(raw, state, t)
 
     def _step(self, raw: bytes, state: StateMsg, t: float) -> None:
         prev = self.last_state
-        if prev is not None and state.seq > prev.seq + 1:
-            self.skipped += state.seq - prev.seq - 1  # realtime and late: the newest state wins
+        if prev is not None and state.seq > prev.seq + state.every:
+            # realtime and late: the newest state wins
+            self.skipped += (state.seq - prev.seq) // state.every - 1
         # (a goal interrupted by a reset, ACTIVE -> IDLE, is ended by the engine itself)
         try:
             with self.lock:
@@ -325,7 +328,7 @@ class ControllerNode:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             latest = self.last_state
-            if latest is not None and latest.seq > s.seq + 1:
+            if latest is not None and latest.seq > s.seq + s.every:
                 return
             time.sleep(0.001)
 

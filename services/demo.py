@@ -23,13 +23,14 @@ def main(
     video: str | None = None,
     command_latency: float | None = None,
     latency_jitter: float = 0.0,
+    controller_rate: float | None = None,
     as_json: bool = False,
 ) -> int:
     """0 when the primitive succeeds, 1 when it fails, 2 when the stack did not come up."""
     ep = f"tcp/127.0.0.1:{free_port()}"
     config = SupervisorConfig(
         listen=(ep,), clock=clock, driver_config={"object": object_name}, log_level="WARNING",
-        command_latency=command_latency, latency_jitter=latency_jitter,
+        command_latency=command_latency, latency_jitter=latency_jitter, controller_rate=controller_rate,
     )
     sup = Supervisor(config)
     try:

@@ -44,7 +44,7 @@ from grasp_hal.hal.messages import (
     decode_command,
     encode_state,
 )
-from grasp_hal.runtime.driver_core import CLOCKS, CoreConfig, DriverCore
+from grasp_hal.runtime.driver_core import CLOCKS, CoreConfig, DriverCore, default_watchdog, state_every
 from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
 from grasp_hal.runtime.safety import SafetyLimits
 from grasp_hal.services.configs import node_entry, renice
@@ -85,7 +85,12 @@ class DriverNodeConfig:
         driver: registered HAL driver name (``sim``, ``barrett``).
         driver_config: keyword config of the driver (e.g. the sim's ``object``).
         clock: ``realtime`` (wall-clock ticks) or ``lockstep`` (wait for each command).
-        watchdog_ms: longest time without a fresh command while ACTIVE [ms].
+        watchdog_ms: longest time without a fresh command while ACTIVE [ms]; None: 10 ms
+            at the driver's rate, plus the controller's extra periods when it runs slower
+            (`runtime.driver_core.default_watchdog`).
+        controller_rate: the controller's rate [Hz], a whole fraction of the driver's
+            (the driver publishes a state every that many periods and its joint servo
+            carries the arm between the commands); None: the driver's rate.
         lockstep_wait_s: longest wait for the command answering a state (lockstep) [s].
         lockstep_resend_s: re-publish the state after this long without its command
             (lockstep; a state or command dropped under load would stall the pair) [s].
@@ -104,7 +109,8 @@ class DriverNodeConfig:
     driver: str = "sim"
     driver_config: dict[str, Any] = field(default_factory=dict)
     clock: str = "realtime"
-    watchdog_ms: float = 10.0
+    watchdog_ms: float | None = None
+    controller_rate: float | None = None
     lockstep_wait_s: float = 2.0
     lockstep_resend_s: float = 0.05
     command_latency: float | None = None
@@ -127,7 +133,6 @@ class DriverNodeConfig:
         if not isinstance(self.driver_config, dict):
             raise ValueError("driver_config: expected a map of the driver's keyword arguments")
         for name, lo, hi in (
-            ("watchdog_ms", 1.0, 10_000.0),
             ("lockstep_wait_s", 0.001, 60.0),
             ("lockstep_resend_s", 0.001, 60.0),
             ("force_limit_n", 1.0, 10_000.0),
@@ -143,6 +148,11 @@ class DriverNodeConfig:
                 or not lo <= v <= hi
             ):
                 raise ValueError(f"{name}: expected a number in [{lo}, {hi}], got {v!r}")
+        for name, lo, hi in (("watchdog_ms", 1.0, 10_000.0), ("controller_rate", 1.0, 10_000.0)):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                  or not math.isfinite(v) or not lo <= v <= hi):
+                raise ValueError(f"{name}: expected a number in [{lo}, {hi}] (or null), got {v!r}")
         lat = self.command_latency
         if lat is not None and (
             isinstance(lat, bool) or not isinstance(lat, (int, float)) or not math.isfinite(lat) or lat < 0
@@ -162,12 +172,18 @@ class DriverNode:
         limits = SafetyLimits(
             force_limit=config.force_limit_n, position_tolerance=config.position_tolerance
         )
+        try:
+            every = state_every(config.controller_rate, self.period)
+        except ValueError as exc:
+            raise ConfigurationError(str(exc)) from None
         self.core = DriverCore(
             driver,
             CoreConfig(
                 clock=config.clock,
                 control_period=self.period,
-                watchdog=config.watchdog_ms / 1e3,
+                watchdog=(default_watchdog(self.period, every) if config.watchdog_ms is None
+                          else config.watchdog_ms / 1e3),
+                state_every=every,
                 limits=limits,
                 command_latency=resolve_latency(config, driver),
                 latency_jitter=config.latency_jitter if _simulated(driver) else 0.0,
@@ -603,6 +619,9 @@ class DriverNode:
         self._handle_requests()
         self._check_parent()
         state = self.core.tick(self._take_commands(), time.monotonic())
+        if not self.core.publishes(state.seq):
+            self.tick_time.add(time.monotonic() - t0)
+            return  # the joint servo carries the arm until the controller's next state
         payload = encode_state(state)
         i = state.seq % self._ring
         self._published = state.seq

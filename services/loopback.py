@@ -20,9 +20,19 @@ from collections import deque
 from typing import Any
 
 from grasp_hal.hal.messages import Mode, StateMsg, decode_command, decode_state, encode_command, encode_state
-from grasp_hal.runtime.driver_core import CoreConfig, DriverCore
+from grasp_hal.runtime.driver_core import CoreConfig, DriverCore, default_watchdog, state_every
 from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
 from grasp_hal.sim_driver.driver import SimDriver
+
+
+def core_config(control_period: float = 0.002, command_latency: float = DEFAULT_COMMAND_LATENCY,
+                latency_jitter: float = 0.0, controller_rate: float | None = None) -> CoreConfig:
+    """The lockstep driver core of a stack launched with these timing options (the driver
+    node's defaults: the watchdog for the controller's rate)."""
+    every = state_every(controller_rate, control_period)
+    return CoreConfig(clock="lockstep", control_period=control_period,
+                      watchdog=default_watchdog(control_period, every), command_latency=command_latency,
+                      latency_jitter=latency_jitter, state_every=every)
 
 
 class Loopback:
@@ -32,7 +42,7 @@ class Loopback:
         if driver.lifecycle.value == "unconfigured":
             driver.configure()
         self.core = DriverCore(
-            driver, config or CoreConfig(clock="lockstep", command_latency=DEFAULT_COMMAND_LATENCY))
+            driver, config or core_config(driver.control_period))
         self._state: StateMsg | None = None  # the newest state the driver "published"
         self._payload = b""  # ... encoded
         self._unanswered: deque[bytes] = deque()  # published, not yet answered by the engine
@@ -72,14 +82,16 @@ class Loopback:
     # `services.bench.run_in_process` times the controller's side apart)
 
     def _publish_new(self, state: StateMsg) -> None:
-        self._state = state
-        self._payload = encode_state(state)
-        self._unanswered.append(self._payload)
+        """A state of the driver's; published (to be answered) if the controller gets it."""
+        if self.core.publishes(state.seq):
+            self._state = state
+            self._payload = encode_state(state)
+            self._unanswered.append(self._payload)
 
     def publish(self) -> bytes:
-        """The driver's side: the newest state, encoded."""
-        if self._state is None:
-            self._publish_new(self.core.tick(None, 0.0))  # the driver publishes before any command
+        """The driver's side: the newest state published, encoded."""
+        while self._state is None:  # the driver publishes before any command (frozen while IDLE)
+            self._publish_new(self.core.tick(None, 0.0))
         return self._payload
 
     def answer(self, payload: bytes) -> bytes:

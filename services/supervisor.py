@@ -81,8 +81,8 @@ class SupervisorConfig:
         child_mode: ``peer`` (direct driver-controller link) or ``client`` (all via the router).
         child_listen: what each peer child listens on.
         primitives: registry of the controller (``module:ATTRIBUTE``).
-        watchdog_ms, lockstep_wait_s, lockstep_resend_s, force_limit_n, command_latency,
-            latency_jitter: passed to the driver (`DriverNodeConfig`).
+        watchdog_ms, controller_rate, lockstep_wait_s, lockstep_resend_s, force_limit_n,
+            command_latency, latency_jitter: passed to the driver (`DriverNodeConfig`).
         start_timeout_s: time for each child to come up [s].
         max_restarts: controller restarts allowed within `restart_window_s`.
         stop_timeout_s: time a child gets to exit after SIGTERM before SIGKILL [s].
@@ -102,7 +102,8 @@ class SupervisorConfig:
     child_mode: str = "peer"
     child_listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
     primitives: str = "grasp_hal.control.primitives:PRIMITIVES"
-    watchdog_ms: float = 10.0
+    watchdog_ms: float | None = None
+    controller_rate: float | None = None
     lockstep_wait_s: float = 2.0
     lockstep_resend_s: float = 0.05
     command_latency: float | None = None
@@ -155,6 +156,7 @@ class SupervisorConfig:
             driver_config=self.driver_config,
             clock=self.clock,
             watchdog_ms=self.watchdog_ms,
+            controller_rate=self.controller_rate,
             lockstep_wait_s=self.lockstep_wait_s,
             lockstep_resend_s=self.lockstep_resend_s,
             command_latency=self.command_latency,
