@@ -49,6 +49,9 @@ class RobotModel:
         d = self.data
         self._qpos, self._qvel = d.qpos, d.qvel
         self._site_xpos, self._site_xmat, self._qfrc_bias = d.site_xpos, d.site_xmat, d.qfrc_bias
+        self._qacc = d.qacc
+        self._qfrc_id = np.zeros(m.nv)  # inverse_dynamics' result
+        self._armature = m.dof_armature[self.arm_v].copy()
         self._palm_body = int(m.site_bodyid[self.palm])
         # update()'s writes: the arm's angles and velocities where they are consecutive
         # (slices), the hand's 8 joint angles in one assignment
@@ -87,6 +90,37 @@ class RobotModel:
         mj.mj_makeM(m, d)
         mj.mj_comVel(m, d)
         mj.mj_rne(m, d, 0, self._qfrc_bias)
+
+    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray | None,
+                         hand: HandState | None = None) -> np.ndarray:
+        """M(q) ddq + C(q, dq) + g(q) for the arm joints [N m] (the hand a load), by one
+        recursive Newton-Euler pass (no mass matrix built); `ddq` None is zero. It sets
+        the model's configuration as `update` does, but not its mass matrix."""
+        m, d = self.model, self.data
+        self._qpos[self._arm_qsl] = q
+        qvel = self._qvel
+        qvel[:] = 0
+        qvel[self._arm_vsl] = dq
+        if hand is not None:
+            self._qpos[self._hand_q] = [*hand.inner.tolist(), *hand.outer.tolist(),
+                                        *[float(hand.spread)] * self._n_spread]
+        mj = mujoco
+        mj.mj_kinematics(m, d)
+        mj.mj_comPos(m, d)
+        mj.mj_comVel(m, d)
+        out = self._qfrc_id
+        if ddq is None:
+            mj.mj_rne(m, d, 0, out)
+        else:
+            qacc = self._qacc
+            qacc[:] = 0
+            qacc[self._arm_vsl] = ddq
+            mj.mj_rne(m, d, 1, out)
+        sl = self._arm_vcols
+        tau = out[sl].copy() if sl is not None else out[self.arm_v]
+        if ddq is not None:  # the motors' reflected inertia, which M holds and RNE leaves out
+            tau += self._armature * ddq
+        return tau
 
     # ----- kinematics (after update)
     def palm_pose(self) -> HandPose:

@@ -7,8 +7,8 @@ every driver period this servo computes
 
     tau = tau_ff + M(q) ddq_r + C(q, dq) + g(q) + kp (q_r - q) + kd (dq_r - dq)
 
-from the robot's own model (`robot_model.dynamics`, arm and hand, no world) at the
-newest measured state, with the reference carried forward in time from the state
+from the robot's own model (`robot_model.dynamics`, arm and hand, no world: one
+recursive Newton-Euler pass) at the newest measured state, with the reference carried forward in time from the state
 it was computed at (constant acceleration, t the time since that state):
 
     q_r = q + dq t + ddq t^2 / 2,   dq_r = dq + ddq t,   ddq_r = ddq.
@@ -73,18 +73,14 @@ class JointServo:
         assert ref is not None and tau_ff is not None, "JointServo.torque before set()"
         t = self.age(now_seq)
         q, dq = robot.arm.q, robot.arm.dq
-        m = self.model
-        m.update(q, dq, robot.hand)
-        tau = tau_ff + m.bias()
         if t > self.max_extrapolation:  # late: hold where the reference was at the bound, brake
             tb = self.max_extrapolation
             q_r = ref.q + ref.dq * tb + ref.ddq * (0.5 * tb * tb) if self._moving else ref.q
-            return tau + ref.kp * (q_r - q) - ref.kd * dq
+            return tau_ff + self.model.inverse_dynamics(q, dq, None, robot.hand) + ref.kp * (q_r - q) - ref.kd * dq
+        tau = tau_ff + self.model.inverse_dynamics(q, dq, ref.ddq if self._accel else None, robot.hand)
         if self._stiff:
             q_r = ref.q + ref.dq * t + ref.ddq * (0.5 * t * t) if self._moving else ref.q
             tau = tau + ref.kp * (q_r - q)
         if self._accel:
-            tau = tau + ref.kd * (ref.dq + ref.ddq * t - dq) + m.mass_matrix() @ ref.ddq
-        else:
-            tau = tau + ref.kd * (ref.dq - dq)
-        return tau
+            return tau + ref.kd * (ref.dq + ref.ddq * t - dq)
+        return tau + ref.kd * (ref.dq - dq)

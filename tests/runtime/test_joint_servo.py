@@ -52,7 +52,7 @@ def test_the_servo_torque_is_the_models_computed_torque_on_the_reference_carried
         dq_r = dq + ddq * t
         model.update(robot.arm.q, robot.arm.dq, robot.hand)
         want = ff + model.mass_matrix() @ ddq + model.bias() + kp * (q_r - robot.arm.q) + kd * (dq_r - robot.arm.dq)
-        np.testing.assert_allclose(servo.torque(robot, 10 + ticks), want, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(servo.torque(robot, 10 + ticks), want, rtol=1e-9, atol=1e-9)
 
 
 def test_a_late_reference_is_held_where_it_was_at_the_bound_and_the_arm_braked():
