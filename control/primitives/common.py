@@ -28,6 +28,12 @@ class SensorFault(RuntimeError):
     """A sensor reading is stale, frozen, saturated or non-finite."""
 
 
+def states_in(dt: float, seconds: float) -> int:
+    """How many of the controller's states span `seconds` at its period `dt` (at least
+    one): counts of states are durations, whatever the controller's rate."""
+    return max(1, round(seconds / dt))
+
+
 class ForceFilter:
     """First-order low-pass of the wrist force, in the base frame [N].
 
@@ -40,6 +46,7 @@ class ForceFilter:
         self.value: np.ndarray | None = None
         self._last_raw: np.ndarray | None = None
         self._same = 0
+        self._frozen_after = states_in(dt, 0.1)
 
     def update(self, state: StateMsg, ft_rot: np.ndarray) -> np.ndarray:
         raw = state.robot.ft.force
@@ -51,7 +58,7 @@ class ForceFilter:
         if last is not None and (last.tolist() == values if last.shape == raw.shape
                                  else np.array_equal(raw, last)):
             self._same += 1
-            if self._same > 50:  # 100 ms of bit-identical noisy readings: frozen
+            if self._same > self._frozen_after:  # 100 ms of bit-identical noisy readings: frozen
                 raise SensorFault("wrist F/T reading frozen for 100 ms")
         else:
             self._same = 0
@@ -90,9 +97,13 @@ class PayloadSupport:
 class StrainWatch:
     """Strain change from a reference, contact flags with hysteresis, fault checks."""
 
-    def __init__(self, threshold: float, limit: float) -> None:
+    def __init__(self, threshold: float, limit: float, dt: float = 0.002) -> None:
         self.threshold = threshold
         self.limit = limit
+        # a contact is 6 ms of strain change over the threshold; 200 ms of bit-identical
+        # readings a frozen gauge
+        self._contact_after = states_in(dt, 0.006)
+        self._frozen_after = states_in(dt, 0.2)
         self.ref: np.ndarray | None = None
         self._acc: list[np.ndarray] = []
         self.contact = np.zeros(3, dtype=bool)
@@ -119,7 +130,7 @@ class StrainWatch:
         if last is not None and (last.tolist() == values if last.shape == s.shape and s.ndim == 1
                                  else np.array_equal(s, last)):
             self._same += 1
-            if self._same > 100:
+            if self._same > self._frozen_after:
                 raise SensorFault("strain readings frozen for 200 ms")
         else:
             self._same = 0
@@ -131,7 +142,7 @@ class StrainWatch:
         off = d < self.threshold * 0.5
         self._count = np.where(on, self._count + 1, np.where(off, 0, self._count))
         # latched: a finger that has touched stays down (Algorithm 1 only sets flags)
-        self.contact = self.contact | (self._count >= 3)
+        self.contact = self.contact | (self._count >= self._contact_after)
         return d
 
 
@@ -423,10 +434,11 @@ def measure_free_force(ctx: Context) -> Generator[Action, StateMsg, StateMsg]:
     ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
     state = yield from hold_for(0.3)
     acc = []
-    for _ in range(50):
+    n = states_in(ctx.dt, 0.1)
+    for _ in range(n):
         acc.append(ff.update(state, ctx.robot.ft_rotation()))
         state = yield Action(xdot=np.zeros(6))
-    ctx.memory["f_free"] = np.mean(acc[25:], axis=0)
+    ctx.memory["f_free"] = np.mean(acc[n // 2:], axis=0)  # the filter settled
     return state
 
 

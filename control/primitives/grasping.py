@@ -27,6 +27,7 @@ from grasp_hal.control.primitives.common import (
     finger_cmd,
     governed,
     halted,
+    states_in,
     station_keep,
 )
 from grasp_hal.hal.hand import FingerStatus
@@ -80,10 +81,11 @@ def governor(p: GraspParams, ref: np.ndarray | None = None) -> StrainGovernor:
 def grasping(ctx: Context, p: GraspParams, state) -> Prim:  # noqa: ANN001
     robot = ctx.robot
     ff = ForceFilter(ctx.dt)
-    sw = ctx.watch(StrainWatch(p.contact_strain, p.strain_limit))
-    for _ in range(10):  # Algorithm 2, line 2: F_r
+    sw = ctx.watch(StrainWatch(p.contact_strain, p.strain_limit, ctx.dt))
+    n_ref = states_in(ctx.dt, 0.02)
+    for _ in range(n_ref):  # Algorithm 2, line 2: F_r
         f = ff.update(state, robot.ft_rotation())
-        sw.record_ref(state, 10)
+        sw.record_ref(state, n_ref)
         state = yield Action(xdot=np.zeros(6))
     f_ref = f.copy()
     hand = state.robot.hand

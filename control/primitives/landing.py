@@ -17,7 +17,7 @@ import numpy as np
 from grasp_hal.control import _fast
 from grasp_hal.control.goals import Action, Context, Outcome
 from grasp_hal.control.params import param, parse
-from grasp_hal.control.primitives.common import ForceFilter, Prim, SensorFault, StrainWatch
+from grasp_hal.control.primitives.common import ForceFilter, Prim, SensorFault, StrainWatch, states_in
 
 CP_NAMES = {(): "none", (0,): "CP100", (1,): "CP010", (2,): "CP001",
             (0, 1): "CP110", (0, 2): "CP101", (1, 2): "CP011", (0, 1, 2): "CP111"}
@@ -49,13 +49,13 @@ def landing(ctx: Context, p: LandParams, state) -> Prim:  # noqa: ANN001
     robot = ctx.robot
     normal = _surface_normal(ctx)
     ff = ForceFilter(ctx.dt)
-    sw = ctx.watch(StrainWatch(p.strain_threshold, p.strain_limit))
+    sw = ctx.watch(StrainWatch(p.strain_threshold, p.strain_limit, ctx.dt))
     # Algorithm 1, line 2: reference strains and force, hand still
-    samples = 0
+    samples, n_ref = 0, states_in(ctx.dt, 0.03)
     while True:
         f = ff.update(state, robot.ft_rotation())
         samples += 1
-        if sw.record_ref(state, 15) and samples >= 15:
+        if sw.record_ref(state, n_ref) and samples >= n_ref:
             break
         state = yield Action(xdot=np.zeros(6))
     f_ref = f.copy()

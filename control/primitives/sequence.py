@@ -22,6 +22,7 @@ from grasp_hal.control.primitives.common import (
     look_again,
     measure_free_force,
     move_to_pose,
+    states_in,
 )
 from grasp_hal.control.primitives.grasping import GraspParams, governor, grasping
 from grasp_hal.control.primitives.landing import LandParams, landing
@@ -117,7 +118,7 @@ def launching(ctx: Context, p: LaunchParams, state) -> Prim:  # noqa: ANN001
         # long object's tilt error puts its perceived surface centimetres low at one
         # end) stops it; the landing then starts from just above
         guard = _Guard(ctx, p)
-        for _ in range(15):
+        for _ in range(states_in(ctx.dt, 0.03)):
             state = yield Action(xdot=np.zeros(6))
             guard.reference(state)
         # the gauges in free air: the strain governor's reference, so it judges the
@@ -156,12 +157,13 @@ class _Guard:
 
     def __init__(self, ctx: Context, p: LaunchParams) -> None:
         self.ctx, self.p = ctx, p
-        self.sw = StrainWatch(p.guard_strain, 4095.0)
+        self.sw = StrainWatch(p.guard_strain, 4095.0, ctx.dt)
+        self.n_ref = states_in(ctx.dt, 0.03)
         self.ff = ForceFilter(ctx.dt)
         self.f0: np.ndarray | None = None
 
     def reference(self, state) -> None:  # noqa: ANN001
-        self.sw.record_ref(state, 15)
+        self.sw.record_ref(state, self.n_ref)
         self.f0 = self.ff.update(state, self.ctx.robot.ft_rotation()).copy()
 
     def tripped(self, state) -> bool:  # noqa: ANN001
@@ -377,11 +379,12 @@ def _back_off(ctx: Context, p: PickPlaceParams, state, metrics: dict):  # noqa: 
     pre = ctx.memory.get("preshape")
     inner = pre.inner if pre is not None else 0.7
     ff = ForceFilter(ctx.dt)
-    sw = ctx.watch(StrainWatch(p.backoff_strain, 4095.0))
+    sw = ctx.watch(StrainWatch(p.backoff_strain, 4095.0, ctx.dt))
     f0 = np.zeros(3)
-    for _ in range(15):
+    n_ref = states_in(ctx.dt, 0.03)
+    for _ in range(n_ref):
         f0 = ff.update(state, robot.ft_rotation()).copy()
-        sw.record_ref(state, 15)
+        sw.record_ref(state, n_ref)
         state = yield Action(xdot=np.zeros(6))
 
     def touched(s) -> bool:  # noqa: ANN001

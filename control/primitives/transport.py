@@ -18,6 +18,7 @@ from grasp_hal.control.primitives.common import (
     held_where_stalled,
     hold_for,
     move_to_pose,
+    states_in,
 )
 from grasp_hal.control.primitives.landing import _surface_normal
 
@@ -85,7 +86,7 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
                                  i_limit=p.i_limit, i_after_cap=p.i_limit > 0.02, support=support, record="lift", accel=p.accel)
     state = yield from hold_for(p.settle_s, support=support, ctx=ctx)  # come to rest before reading the wrist
     ff = ForceFilter(ctx.dt, cutoff_hz=5.0)
-    for _ in range(60):  # 120 ms to read the payload through the filter
+    for _ in range(states_in(ctx.dt, 0.12)):  # 120 ms to read the payload through the filter
         state = yield Action(xdot=np.zeros(6), load=support.update(state, robot.ft_rotation()))
         fw = ff.update(state, robot.ft_rotation())
     lifted = float(np.dot(robot.palm_pose().pos - start, n))
