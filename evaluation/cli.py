@@ -331,6 +331,10 @@ def add_commands(sub: Any) -> None:
     add_arguments(p)
     p.set_defaults(fn=cmd_eval)
 
+    from grasp_hal.evaluation.compare import add_command as add_compare
+
+    add_compare(sub)
+
     p = sub.add_parser("replay", help="print (or plot) an MCAP recording")
     p.add_argument("file")
     p.add_argument("--plot", metavar="FILE.png", help="plot joint positions, strains and wrist force")
