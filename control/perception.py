@@ -66,6 +66,7 @@ def parse_perception(msg: dict[str, Any]) -> dict[str, Any]:
     out["extent"] = _extent(spec)
     out["parts"] = _part_boxes(spec)
     out["mass"], out["com"] = _mass_com(spec)
+    out["volume"] = _volume(spec)
     out["object"] = msg.get("object", "")
     return out
 
@@ -214,14 +215,52 @@ def _euler_xyz(e: np.ndarray) -> np.ndarray:
     return rx(e[0]) @ ry(e[1]) @ rz(e[2])
 
 
+def _part_volume(part: Any) -> float | None:
+    """One part's volume [m^3] from its type and size (half-sizes, as MuJoCo's), or None."""
+    try:
+        t, s = part.get("type"), [float(x) for x in part.get("size", [])]
+    except (TypeError, ValueError, AttributeError):
+        return None
+    if t == "box" and len(s) == 3:
+        v = 8 * s[0] * s[1] * s[2]
+    elif t == "cylinder" and len(s) >= 2:
+        v = math.pi * s[0] ** 2 * 2 * s[1]
+    elif t == "capsule" and len(s) >= 2:
+        v = math.pi * s[0] ** 2 * 2 * s[1] + 4 / 3 * math.pi * s[0] ** 3
+    elif t == "sphere" and s:
+        v = 4 / 3 * math.pi * s[0] ** 3
+    elif t == "ellipsoid" and len(s) == 3:
+        v = 4 / 3 * math.pi * s[0] * s[1] * s[2]
+    else:
+        return None
+    return v if math.isfinite(v) and v > 0 else None
+
+
+def _volume(spec: Any) -> float | None:
+    """The perceived object's volume [m^3] (the sum of its parts'), None if a part's is unknown."""
+    if not isinstance(spec, dict) or not isinstance(spec.get("parts"), list) or not spec["parts"]:
+        return None
+    vols = [_part_volume(p) for p in spec["parts"]]
+    return None if any(v is None for v in vols) else float(sum(vols))  # type: ignore[arg-type]
+
+
 def _mass_com(spec: Any) -> tuple[float | None, np.ndarray]:
-    """Total mass [kg] and centre of mass in the object frame, from an object spec."""
+    """Total mass [kg] and centre of mass in the object frame, from an object spec. A
+    spec without masses (a perception system sees shape, not mass): mass None and the
+    centre of the parts' volume, the centre of mass of a uniformly dense object."""
     try:
         parts = spec["parts"]
-        masses = np.array([float(p["mass"]) for p in parts])
         pos = np.array([[float(x) for x in p.get("pos", [0, 0, 0])] for p in parts])
-        if np.all(np.isfinite(masses)) and masses.sum() > 0 and np.all(np.isfinite(pos)):
-            return float(masses.sum()), (masses[:, None] * pos).sum(axis=0) / masses.sum()
+        if not np.all(np.isfinite(pos)):
+            return None, np.zeros(3)
+        if all("mass" in p for p in parts):
+            masses = np.array([float(p["mass"]) for p in parts])
+            if np.all(np.isfinite(masses)) and masses.sum() > 0:
+                return float(masses.sum()), (masses[:, None] * pos).sum(axis=0) / masses.sum()
+        vols = [_part_volume(p) for p in parts]
+        if vols and all(v is not None for v in vols):
+            w = np.array(vols, float)
+            return None, (w[:, None] * pos).sum(axis=0) / w.sum()
     except (TypeError, KeyError, ValueError, AttributeError):
         pass
     return None, np.zeros(3)

@@ -33,8 +33,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "test seeds no parameter was tuned on; recorded as config.split")
     p.add_argument("--perception-error", default=None,
                    help='JSON, default the paper\'s {"position_m": [0.01, 0.02], "orientation_deg": [5, 10]}')
-    p.add_argument("--surface-error", type=float, default=0.0,
-                   help="support-surface height error magnitude [m] (uniform in [0, this], random sign)")
+    p.add_argument("--surface-error", type=float, default=None, metavar="M",
+                   help="support-surface height error magnitude [m] (uniform in [0, this], random sign); "
+                        "default 0.005 (0 with --perceive exact)")
+    p.add_argument("--shape-error", type=float, default=None, metavar="M",
+                   help="each perceived part's sizes and position coordinates off by up to this [m] (uniform, "
+                        "either sign; at most 0.02); default 0.002 (0, and no other, with --perceive exact)")
+    p.add_argument("--mass-known", action="store_true",
+                   help="the perceived parts carry their true masses (default: no mass; the wrist weighs the "
+                        "payload once lifted)")
+    p.add_argument("--perceive", choices=("parts", "box", "exact"), default="parts",
+                   help="the perceived object model: parts (each part's shape with the shape error), box (only "
+                        "the oriented bounding box), exact (the simulator's own model with masses and a "
+                        "horizontal position error: the runs before the imperfect model)")
     p.add_argument("--surface-tilt-error", type=float, default=0.0, metavar="DEG",
                    help="support-surface tilt error [deg]: the perceived normal (already off by the orientation "
                         "error) turned by up to this more (uniform in [0, this], about a random axis across it; "
@@ -76,8 +87,16 @@ def parse_error(args: argparse.Namespace) -> dict[str, Any]:
         if not isinstance(user, dict):
             raise SystemExit("--perception-error: expected a JSON object")
         err.update(user)
-    if args.surface_error:
+    exact = args.perceive == "exact"
+    surface = args.surface_error if args.surface_error is not None else (0.0 if exact else 0.005)
+    err.setdefault("surface_height_m", [0.0, float(surface)])
+    if args.surface_error is not None:
         err["surface_height_m"] = [0.0, float(args.surface_error)]
+    err.setdefault("shape_m", args.shape_error if args.shape_error is not None else (0.0 if exact else 0.002))
+    if args.shape_error is not None:
+        err["shape_m"] = float(args.shape_error)
+    err.setdefault("mass_known", bool(args.mass_known or exact))
+    err.setdefault("model", args.perceive)
     if args.surface_tilt_error:
         err["surface_tilt_deg"] = [0.0, float(args.surface_tilt_error)]
     from grasp_hal.sim_driver.driver import PerceptionError
@@ -85,7 +104,7 @@ def parse_error(args: argparse.Namespace) -> dict[str, Any]:
     try:  # refused here, not at every trial's reset once the robots are up
         PerceptionError.from_dict(err)
     except ValueError as exc:
-        raise SystemExit(f"--perception-error/--surface-error/--surface-tilt-error: {exc}") from None
+        raise SystemExit(f"--perception-error/--surface-error/--surface-tilt-error/--shape-error/--perceive: {exc}") from None
     return err
 
 
@@ -136,7 +155,7 @@ def main(args: argparse.Namespace) -> int:
             return 2
         specs = []
         for lv in levels:
-            e = {"position_m": [lv / 100, lv / 100], "orientation_deg": [5 * lv, 5 * lv]}
+            e = {**err, "position_m": [lv / 100, lv / 100], "orientation_deg": [5 * lv, 5 * lv]}
             for sp in plan(objects, args.trials, args.seed, e, True, params):
                 specs.append(dataclasses.replace(sp, name=f"{sp.name}@{lv:g}cm"))
     else:
@@ -151,7 +170,10 @@ def main(args: argparse.Namespace) -> int:
         specs[args.video_trial] = dataclasses.replace(specs[args.video_trial], video=path)
     config = {"objects": [n for n, _ in objects], "trials": args.trials, "seed": args.seed,
               "split": split_of(args.seed),
-              "perception_error": err, "baseline": args.baseline, "params": params, "workers": args.workers,
+              "perception_error": err,
+              "perception": {"model": err["model"], "shape_error_m": err["shape_m"],
+                             "surface_error_m": err["surface_height_m"][1], "mass_known": err["mass_known"]},
+              "baseline": args.baseline, "params": params, "workers": args.workers,
               "command_latency": DEFAULT_COMMAND_LATENCY if args.command_latency is None else args.command_latency,
               "latency_jitter": args.latency_jitter, "commit": commit()}
     if args.sweep:

@@ -37,7 +37,7 @@ class LoopbackClient:
 
     def object_pose(self) -> dict[str, Any]:
         pos, quat = self.lb.driver.object_pose()
-        return {"pos": pos, "quat": quat}
+        return {"pos": pos, "quat": quat, "truth": self.lb.driver.trial_truth()}
 
 
 def _init(command_latency: float, latency_jitter: float) -> None:

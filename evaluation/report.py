@@ -64,6 +64,11 @@ def summarize(results: list[TrialResult]) -> dict[str, Any]:
         "governed_trials": int(sum(1 for r in results if r.torque_scale_min < 1.0)),
         # claimed successes whose hold nothing checked (an object under the wrist's 0.5 N)
         "unchecked_claims": int(sum(1 for r in results if r.claimed_success and r.hold_checked_by == "nothing")),
+        # the final-pose rule's verdict against this one's: successes it gave that this
+        # rule does not (a drag, a target that ignored --params, not at rest), and back
+        "final_pose_successes": int(sum(1 for r in results if r.success_final_pose)),
+        "flipped_to_failure": int(sum(1 for r in results if r.success_final_pose and not r.success)),
+        "flipped_to_success": int(sum(1 for r in results if r.success and not r.success_final_pose)),
     }
 
 
@@ -107,6 +112,14 @@ def markdown(report: dict[str, Any]) -> str:
             else:
                 row += " - | - |"
         lines.append(row)
+    pm = cfg.get("perception")
+    if pm:
+        lines.insert(0, f"perceived model {pm.get('model')}: shape error {pm.get('shape_error_m')} m, surface "
+                        f"error {pm.get('surface_error_m')} m, mass {'known' if pm.get('mass_known') else 'unknown'}\n")
+    flips = [f"{o['name']} {o.get('flipped_to_failure', 0)}" for o in report["objects"] if o.get("flipped_to_failure")]
+    if flips:
+        lines.append("")
+        lines.append("successes by the final pose alone that the stricter rule fails: " + ", ".join(flips))
     unchecked = [f"{o['name']} {o['unchecked_claims']} of {o['trials']}" for o in report["objects"]
                  if o.get("unchecked_claims")]
     if unchecked:

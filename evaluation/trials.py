@@ -13,8 +13,16 @@ import numpy as np
 
 #: The transport offset of pick_and_place's default: a placed object moved by this.
 DEFAULT_OFFSET = (0.0, 0.12, 0.0)
-PLACE_TOLERANCE_M = 0.05  # object within this of where it was carried to
-REST_TOLERANCE_M = 0.02  # and back down on the table
+PLACE_TOLERANCE_M = 0.05  # object within this of the place target commanded
+REST_TOLERANCE_M = 0.02  # the final-pose rule's: back within this of its start height
+#: lifted clear: the object's lowest point this far over the table at some time (the sim
+#: driver samples it every 20 ms; a drag or a tip-over stays under it)
+LIFT_CLEARANCE_M = 0.03
+#: at rest on the table at the end: its lowest point within this of the table [m]...
+ON_TABLE_M = 0.005
+#: ...and moving slower than these [m/s, rad/s] (a rolling Maglite is not put down)
+REST_SPEED_MPS = 0.01
+REST_SPIN_RADPS = 0.1
 
 
 @dataclass(frozen=True)
@@ -59,6 +67,18 @@ class TrialResult:
     #: how each attempt of the pick and place ended ("done", or "stage: reason"), the
     #: last one the trial's own; empty for a primitive that reports no attempts
     attempt_stages: list[str] = field(default_factory=list)
+    #: the truth behind the verdict: the object's highest clearance over the table [m],
+    #: the place target it was scored against (base frame xy [m]), its clearance and
+    #: speeds at the end
+    max_clearance_m: float | None = None
+    place_target: list[float] = field(default_factory=list)
+    end_clearance_m: float | None = None
+    end_speed_mps: float | None = None
+    end_spin_radps: float | None = None
+    #: the verdict of the rule before the stricter one (claimed, and the final pose only:
+    #: within 5 cm of the start moved by the default offset, back within 2 cm of its height)
+    success_final_pose: bool = False
+    looks: int = 0  # `perceive` looks the trial took after the reset's
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -111,19 +131,34 @@ def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0,
     finally:
         if spec.video:
             client.query(client.keys.sim_video, {"stop": True}, timeout=120.0)
-    end = np.array(client.object_pose()["pos"])
+    pose = client.object_pose()
+    truth = pose.get("truth") or {}
+    end = np.array(pose["pos"])
     moved = end - start
     offset = np.array(DEFAULT_OFFSET)
-    place_err = float(np.linalg.norm(moved[:2] - offset[:2]))
-    placed = bool(place_err < PLACE_TOLERANCE_M and abs(moved[2]) < REST_TOLERANCE_M)
+    old_err = float(np.linalg.norm(moved[:2] - offset[:2]))
     claimed = bool(reply.get("success"))
-    success = claimed and placed
+    success_final_pose = bool(claimed and old_err < PLACE_TOLERANCE_M and abs(moved[2]) < REST_TOLERANCE_M)
+    target = place_target(spec, start, truth.get("liftoff_offset"))
+    place_err = float(np.linalg.norm(end[:2] - target))
+    clear = truth.get("max_clearance_m")
+    lifted = clear is not None and clear >= LIFT_CLEARANCE_M
+    end_clear, speed, spin = truth.get("clearance_m"), truth.get("speed_mps"), truth.get("spin_radps")
+    at_rest = (end_clear is not None and end_clear < ON_TABLE_M and speed is not None
+               and speed < REST_SPEED_MPS and spin is not None and spin < REST_SPIN_RADPS)
     if not claimed:
         stage, reason = reply.get("stage", "?"), reply.get("reason", "")
-    elif not placed:
-        stage, reason = "placement", f"object {place_err:.3f} m from where it was carried"
+    elif not lifted:
+        stage, reason = "not_lifted", (f"never lifted clear of the table: highest clearance "
+                                       f"{_m(clear)} of {LIFT_CLEARANCE_M} m")
+    elif place_err >= PLACE_TOLERANCE_M:
+        stage, reason = "placement", f"object {place_err:.3f} m from the place target"
+    elif not at_rest:
+        stage, reason = "not_at_rest", (f"not at rest on the table: {_m(end_clear)} over it, "
+                                        f"{_m(speed)}/s, {_m(spin, 'rad')}/s")
     else:
         stage, reason = "done", ""
+    success = stage == "done"
     m = reply.get("metrics", {}) or {}
     stages = m.get("stages", {})
     return TrialResult(
@@ -141,7 +176,30 @@ def run_trial(client: Any, spec: TrialSpec, robot: str, timeout: float = 180.0,
         torque_scale_min=float(m.get("torque_scale_min", 1.0)),
         hold_checked_by=stages.get("lift", {}).get("hold_checked_by"),
         attempt_stages=[_attempt_stage(a) for a in m.get("attempts", []) or [] if isinstance(a, dict)],
+        max_clearance_m=clear, place_target=target.tolist(), end_clearance_m=end_clear, end_speed_mps=speed,
+        end_spin_radps=spin, success_final_pose=success_final_pose, looks=int(truth.get("looks", 0)),
     )
+
+
+def _m(v: float | None, unit: str = "m") -> str:
+    return "unknown" if v is None else f"{v:.3f} {unit}"
+
+
+def place_target(spec: TrialSpec, start: np.ndarray, liftoff_offset: list[float] | None) -> np.ndarray:
+    """Where the object is to be put down (base frame xy [m]): its start moved by the
+    transport offset commanded (`spec.params` included), or, with a destination for the
+    palm, that destination with the object where it hung from the palm when it rose
+    clear (the sim's truth, `liftoff_offset`)."""
+    if spec.baseline or not spec.params:
+        return np.asarray(start[:2], float) + np.array(DEFAULT_OFFSET[:2])
+    from grasp_hal.control.primitives.sequence import stage_params
+
+    tp = stage_params(spec.params)[1]["transport"]
+    dest = np.array(tp.destination, float)
+    if np.any(dest):
+        off = np.zeros(2) if liftoff_offset is None else np.asarray(liftoff_offset, float)
+        return dest[:2] + off
+    return np.asarray(start[:2], float) + np.array(tp.offset[:2], float)
 
 
 def _attempt_stage(a: dict) -> str:

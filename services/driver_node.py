@@ -445,7 +445,9 @@ class DriverNode:
                 pos, quat = pose()
             except ConfigurationError as exc:
                 raise RequestError("no_object", str(exc)) from None
-            return {"pos": pos, "quat": quat, "frame": "robot base (DH frame 0)"}
+            truth = getattr(self.driver, "trial_truth", None)  # the trial's record, for scoring
+            return {"pos": pos, "quat": quat, "frame": "robot base (DH frame 0)",
+                    **({"truth": truth()} if truth is not None else {})}
         if kind == "video":
             return self._video(req)
         raise RequestError("internal", f"unknown request kind {kind!r}")

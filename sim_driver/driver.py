@@ -74,16 +74,34 @@ class Sensed:
     ft: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
 
+#: What the perceived scene gives of the object (PerceptionError.model): "parts", each
+#: part's shape and position with the shape error and no mass; "box", only the oriented
+#: bounding box; "exact", the simulator's own model (every part's exact size, mass and
+#: friction, a horizontal position error, the surface from the object's axes), the model
+#: of the runs recorded before the imperfect one, kept for comparison.
+PERCEPTION_MODELS = ("parts", "box", "exact")
+
+
 @dataclass(frozen=True)
 class PerceptionError:
-    """Ranges of the perception error drawn at each reset (magnitudes, uniform)."""
+    """Ranges of the perception error drawn at each reset (magnitudes, uniform), and what
+    the perceived object model holds."""
 
     position_m: tuple[float, float] = (0.01, 0.02)
     orientation_deg: tuple[float, float] = (5.0, 10.0)
-    surface_height_m: tuple[float, float] = (0.0, 0.0)
-    #: the perceived surface normal (the perceived object's up axis, already off by the
-    #: orientation error) turned by this much more about a random axis across it [deg]
+    #: the support surface's perceived height off by this much, either sign [m]
+    surface_height_m: tuple[float, float] = (0.0, 0.005)
+    #: the perceived surface normal (the table's; in the "exact" model the perceived
+    #: object's up axis, already off by the orientation error) turned by this much more
+    #: about a random axis across it [deg]
     surface_tilt_deg: tuple[float, float] = (0.0, 0.0)
+    #: each perceived part's sizes and position coordinates off by up to this, either
+    #: sign, uniform [m] (a depth camera's shape fit: millimetres)
+    shape_m: float = 0.002
+    #: the perceived parts carry their true masses (the model before the wrist had to
+    #: weigh the payload); without it no mass is given
+    mass_known: bool = False
+    model: str = "parts"
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> PerceptionError:
@@ -91,13 +109,29 @@ class PerceptionError:
             return cls()
         if not isinstance(d, dict):
             raise ValueError("perception_error: expected a map")
-        allowed = {"position_m", "orientation_deg", "surface_height_m", "surface_tilt_deg"}
+        allowed = {"position_m", "orientation_deg", "surface_height_m", "surface_tilt_deg", "shape_m",
+                   "mass_known", "model"}
         unknown = set(d) - allowed
         if unknown:
             raise ValueError(f"perception_error: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
-        out = {}
+        out: dict[str, Any] = {}
         limits = {"position_m": 0.1, "orientation_deg": 45.0, "surface_height_m": 0.05, "surface_tilt_deg": 20.0}
         for k, v in d.items():
+            if k == "shape_m":
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 0.02:
+                    raise ValueError(f"perception_error.shape_m: expected a number in 0..0.02 [m], got {v!r}")
+                out[k] = float(v)
+                continue
+            if k == "mass_known":
+                if not isinstance(v, bool):
+                    raise ValueError(f"perception_error.mass_known: expected true or false, got {v!r}")
+                out[k] = v
+                continue
+            if k == "model":
+                if v not in PERCEPTION_MODELS:
+                    raise ValueError(f"perception_error.model: {v!r}; allowed: {list(PERCEPTION_MODELS)}")
+                out[k] = v
+                continue
             if (not isinstance(v, (list, tuple)) or len(v) != 2
                     or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
                                and math.isfinite(x) for x in v)):
@@ -106,7 +140,17 @@ class PerceptionError:
             if not 0 <= lo <= hi <= limits[k]:
                 raise ValueError(f"perception_error.{k}: need 0 <= lo <= hi <= {limits[k]}, got {v}")
             out[k] = (lo, hi)
+        if out.get("model") == "exact" and out.get("shape_m", 0.0) > 0:
+            raise ValueError("perception_error.shape_m: the \"exact\" model has no shape error (give 0)")
+        if out.get("model") == "exact":
+            out.setdefault("shape_m", 0.0)
         return cls(**out)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The map `from_dict` reads back."""
+        return {"position_m": list(self.position_m), "orientation_deg": list(self.orientation_deg),
+                "surface_height_m": list(self.surface_height_m), "surface_tilt_deg": list(self.surface_tilt_deg),
+                "shape_m": self.shape_m, "mass_known": self.mass_known, "model": self.model}
 
 
 class SimDriver(Driver):
@@ -122,6 +166,10 @@ class SimDriver(Driver):
         ft_noise: standard deviations of force [N] and torque [N m] noise.
         obstacles: static world geoms for tests, e.g. ``[{"type": "box",
             "size": [hx, hy, hz], "pos": [x, y, z]}]`` (world frame, optional ``quat``).
+        max_looks: looks `perceive` answers per trial after the reset's [count]; the
+            default, 3, is the most a pick and place asks for (one per retry,
+            PickPlaceParams.retries at its maximum), so a client cannot average
+            the perception error away by asking again and again.
     """
 
     name = "sim"
@@ -137,8 +185,12 @@ class SimDriver(Driver):
         strain_noise: float = 2.0,
         ft_noise: tuple[float, float] = (0.08, 0.004),
         obstacles: list[dict[str, Any]] | None = None,
+        max_looks: int = 3,
     ) -> None:
         super().__init__()
+        if isinstance(max_looks, bool) or not isinstance(max_looks, int) or not 0 <= max_looks <= 100:
+            raise ConfigurationError(f"sim driver: max_looks must be a whole number in 0..100, got {max_looks!r}")
+        self.max_looks = max_looks
         for name, v in (("timestep", timestep), ("control_period", control_period)):
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ConfigurationError(f"sim driver: {name} must be a positive number of seconds, got {v!r}")
@@ -170,6 +222,7 @@ class SimDriver(Driver):
         self.faults: dict[str, Any] = {}
         self.rng = np.random.default_rng(self.seed)
         self.trial: dict[str, Any] | None = None
+        self.truth: dict[str, Any] | None = None  # the trial's record for scoring (trial_truth)
         self.video: Any = None
 
     # ------------------------------------------------------------ lifecycle
@@ -304,8 +357,54 @@ class SimDriver(Driver):
             mujoco.mj_step(m, d)
         self.arm_tau_applied = ctrl[arm_act].copy()
         self._sense()
+        if self.truth is not None:
+            self._track_truth()
         if self.video is not None:
             self.video.maybe_frame(d)
+
+    #: the object's clearance over the table is sampled every this many periods (20 ms
+    #: at the WAM's 2 ms: a lift at 0.1 m/s rises 2 mm between samples)
+    TRUTH_EVERY = 10
+    #: the clearance at which the object counts as lifted clear (trials.LIFT_CLEARANCE_M)
+    CLEAR_M = 0.03
+
+    def _track_truth(self) -> None:
+        """Sample the object's lowest point over the table (scoring only): the highest
+        clearance of the trial and, the first time it is clear, where it was under the palm."""
+        t = self.truth
+        assert t is not None
+        t["_tick"] += 1
+        if t["_tick"] % self.TRUTH_EVERY:
+            return
+        clear = self._clearance()
+        p = self._qpos[self._obj_qadr:self._obj_qadr + 3]
+        if clear > t["max_clearance_m"]:
+            t["max_clearance_m"] = clear
+        if clear >= self.CLEAR_M and t["liftoff_offset"] is None:
+            palm = self.data.site_xpos[self.model.site("hand/palm").id]
+            t["liftoff_offset"] = [float(p[0] - palm[0]), float(p[1] - palm[1])]
+
+    def _clearance(self) -> float:
+        """The object's lowest point over the table top under it [m] (truth)."""
+        qa = self._obj_qadr
+        p = self._qpos[qa:qa + 3]
+        return float(p[2] + self.object_spec.lowest_point_z(self._qpos[qa + 3:qa + 7])
+                     - self.table.height_at(float(p[0]), float(p[1])))
+
+    def trial_truth(self) -> dict[str, Any]:
+        """The trial's truth for scoring, never the controller's: the object's highest
+        clearance over the table so far [m] (sampled every TRUTH_EVERY periods), the
+        object's horizontal offset from the palm when it first rose CLEAR_M clear (None
+        before), its clearance, speed [m/s] and spin [rad/s] now, and the looks taken.
+        Empty before any trial."""
+        if self.truth is None or self._obj_qadr is None:
+            return {}
+        va = self._obj_vadr
+        v = self._qvel[va:va + 6]
+        return {"max_clearance_m": max(self.truth["max_clearance_m"], self._clearance()),
+                "liftoff_offset": self.truth["liftoff_offset"], "clearance_m": self._clearance(),
+                "speed_mps": float(np.linalg.norm(v[:3])), "spin_radps": float(np.linalg.norm(v[3:6])),
+                "looks": self._looks}
 
     def _sense(self) -> None:
         """Read the sensors after a step. Every array stored in `sensed` is new and
@@ -550,12 +649,15 @@ class SimDriver(Driver):
         true_p, true_q = self.object_pose()
         self.trial = {
             "object": spec.name,
-            "spec": spec.to_dict(),
+            "true": {"pos": true_p.tolist(), "quat": true_q.tolist(), "spec": spec.to_dict()},
             "seed": seed,
-            "true": {"pos": true_p.tolist(), "quat": true_q.tolist()},
             **self._perceived_scene(rng, true_p, true_q, err),
             "frame": "robot base (DH frame 0)",
         }
+        qa = self._obj_qadr
+        rest = float(self.data.qpos[qa + 2] + spec.lowest_point_z(self.data.qpos[qa + 3:qa + 7])
+                     - self.table.height_at(float(self.data.qpos[qa]), float(self.data.qpos[qa + 1])))
+        self.truth = {"_tick": 0, "max_clearance_m": rest, "liftoff_offset": None}
         self._trial_error = err
         # another look (perceive) draws from its own stream: the trial's draws stay as they were
         self._look_rng = np.random.default_rng(seed + 2_000_003)
@@ -571,6 +673,9 @@ class SimDriver(Driver):
         ConfigurationError before any trial."""
         if self.trial is None or self.object_spec is None:
             raise ConfigurationError("perceive: no trial has been reset yet (reset_trial)")
+        if self._looks >= self.max_looks:
+            raise ConfigurationError(f"perceive: this trial's {self.max_looks} looks are used up (the sim "
+                                     "driver's max_looks); a new trial (sim/reset) has its own")
         true_p, true_q = self.object_pose()
         self._looks += 1
         # the support surface is seen as the table it is, whatever the object did: a round
@@ -578,7 +683,6 @@ class SimDriver(Driver):
         # "surface" normal 75 deg off, and the retry's launch pose lay on its side)
         return {
             "object": self.trial["object"],
-            "spec": self.trial["spec"],
             **self._perceived_scene(self._look_rng, true_p, true_q, self._trial_error,
                                     up=self.table.rotation()[:, 2]),
             "frame": self.trial["frame"],
@@ -587,31 +691,46 @@ class SimDriver(Driver):
 
     def _perceived_scene(self, rng: np.random.Generator, true_p: np.ndarray, true_q: np.ndarray,
                          err: PerceptionError, up: np.ndarray | None = None) -> dict[str, Any]:
-        """The perceived object and support surface. The surface normal is the true `up`
-        (base frame) turned by the object's orientation error; without `up` (a reset:
-        the object was just set down flat, its up axis is the table's) the perceived
-        object's up axis, as the trials of record drew it."""
+        """The perceived object (pose and model, ``spec``) and support surface.
+
+        The "parts" and "box" models: the position off in 3D, each part's shape off by
+        `shape_m`, no mass unless `mass_known`; the surface is the table's plane (its
+        normal, tilted by `surface_tilt_deg`; its height under the perceived object, off
+        by `surface_height_m`), not the object's axes. The "exact" model draws as the
+        runs before it did, bit for bit: the normal is the true `up` (base frame) turned
+        by the object's orientation error, or without `up` (a reset) the perceived
+        object's up axis; the surface under the perceived object's lowest point."""
         spec = self.object_spec
         assert spec is not None
-        perceived_p, perceived_q = _perturb(rng, true_p, true_q, err)
-        # the perceived surface: under the perceived object
-        if up is None:  # normal = the perceived object's up axis
-            rot = np.zeros(9)
-            mujoco.mju_quat2Mat(rot, perceived_q)
-            normal = rot.reshape(3, 3)[:, 2]
-        else:  # the error's rotation (perceived = error * true) applied to the true up
-            t_inv, dq, rot = np.zeros(4), np.zeros(4), np.zeros(9)
-            mujoco.mju_negQuat(t_inv, true_q)
-            mujoco.mju_mulQuat(dq, perceived_q, t_inv)
-            mujoco.mju_quat2Mat(rot, dq)  # (not mju_rotVecQuat: the runs of record drew it so, bit for bit)
-            normal = rot.reshape(3, 3) @ np.asarray(up, float)
+        exact = err.model == "exact"
+        perceived_p, perceived_q = _perturb(rng, true_p, true_q, err, vertical=not exact)
+        if exact:
+            if up is None:  # normal = the perceived object's up axis
+                rot = np.zeros(9)
+                mujoco.mju_quat2Mat(rot, perceived_q)
+                normal = rot.reshape(3, 3)[:, 2]
+            else:  # the error's rotation (perceived = error * true) applied to the true up
+                t_inv, dq, rot = np.zeros(4), np.zeros(4), np.zeros(9)
+                mujoco.mju_negQuat(t_inv, true_q)
+                mujoco.mju_mulQuat(dq, perceived_q, t_inv)
+                mujoco.mju_quat2Mat(rot, dq)  # (not mju_rotVecQuat: the runs of record drew it so, bit for bit)
+                normal = rot.reshape(3, 3) @ np.asarray(up, float)
+        else:
+            normal = self.table.rotation()[:, 2].copy()
         dz = rng.uniform(*err.surface_height_m) * rng.choice([-1.0, 1.0])
         if err.surface_tilt_deg[1] > 0:  # drawn only when asked: other trials keep their draws
             normal = _tilt(rng, normal, err.surface_tilt_deg)
-        surface_point = perceived_p + np.array([0, 0, spec.lowest_point_z(perceived_q) + dz])
+        if exact:
+            surface_point = perceived_p + np.array([0, 0, spec.lowest_point_z(perceived_q) + dz])
+            perceived_spec = spec.to_dict()
+        else:  # the table's height under the perceived object (base frame: world less the base)
+            x, y = float(perceived_p[0]), float(perceived_p[1])
+            surface_point = np.array([x, y, self.table.height_at(x, y) - ROBOT_BASE[2] + dz])
+            perceived_spec = _perceived_spec(rng, spec, err)
         return {
             "perceived": {"pos": perceived_p.tolist(), "quat": perceived_q.tolist()},
             "surface": {"point": surface_point.tolist(), "normal": normal.tolist()},
+            "spec": perceived_spec,
         }
 
     def _settle_cycle(self) -> None:
@@ -632,14 +751,47 @@ def _tilt(rng: np.random.Generator, normal: np.ndarray, deg: tuple[float, float]
     return out / np.linalg.norm(out)
 
 
+def _perceived_spec(rng: np.random.Generator, spec: ObjectSpec, err: PerceptionError) -> dict[str, Any]:
+    """The object model a perception system gives (the "parts" or "box" model): each
+    part's type, sizes and position, sizes and coordinates off by up to `shape_m`
+    (uniform, either sign; a size at least 1 mm), its orientation in the object frame;
+    no mass unless `mass_known`, no friction. "box": one box, the object's bounding box
+    in its own frame, off the same way."""
+    m = err.shape_m
+
+    def off(v: Any, floor: float | None = None) -> list[float]:
+        out = np.asarray(v, float) + rng.uniform(-m, m, size=len(v)) if m > 0 else np.asarray(v, float)
+        return (np.maximum(out, floor) if floor is not None else out).tolist()
+
+    if err.model == "box":
+        lo, hi = spec.bounding_box()
+        part: dict[str, Any] = {"type": "box", "size": off((hi - lo) / 2, 0.001), "pos": off((hi + lo) / 2),
+                                "euler_deg": [0.0, 0.0, 0.0]}
+        if err.mass_known:
+            part["mass"] = spec.total_mass
+        return {"name": spec.name, "parts": [part]}
+    parts = []
+    for p in spec.parts:
+        q: dict[str, Any] = {"type": p.type, "size": off(p.size, 0.001), "pos": off(p.pos),
+                             "euler_deg": list(p.euler_deg)}
+        if err.mass_known:
+            q["mass"] = p.mass
+        parts.append(q)
+    return {"name": spec.name, "parts": parts}
+
+
 def _perturb(rng: np.random.Generator, p: np.ndarray, q: np.ndarray,
-             err: PerceptionError) -> tuple[np.ndarray, np.ndarray]:
-    """A perceived pose: position off by a horizontal error of magnitude in
-    `position_m`, orientation off by a rotation of angle in `orientation_deg`
-    about a random axis."""
+             err: PerceptionError, vertical: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """A perceived pose: position off by an error of magnitude in `position_m` in a
+    random direction (in 3D; horizontal only without `vertical`, the "exact" model's
+    draw), orientation off by a rotation of angle in `orientation_deg` about a random axis."""
     mag = rng.uniform(*err.position_m)
-    ang = rng.uniform(0, 2 * math.pi)
-    pp = p + mag * np.array([math.cos(ang), math.sin(ang), 0.0])
+    if vertical:
+        d = rng.normal(size=3)
+        pp = p + mag * d / np.linalg.norm(d)
+    else:
+        ang = rng.uniform(0, 2 * math.pi)
+        pp = p + mag * np.array([math.cos(ang), math.sin(ang), 0.0])
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
     theta = math.radians(rng.uniform(*err.orientation_deg))

@@ -107,11 +107,15 @@ def releasing(ctx: Context, p: ReleaseParams, state) -> Prim:  # noqa: ANN001
         slow_after = max(0.0, h_now - h_grasp - p.slow_margin)
     f_free = ctx.memory.get("f_free")
     payload = max(0.0, float(np.dot(f_ref - f_free, n))) if f_free is not None else 0.0
-    expected = (ctx.perception or {}).get("mass")
-    if f_free is not None and expected is not None and float(expected) * 9.81 >= 0.5 \
-            and payload < p.min_payload_fraction * float(expected) * 9.81:
+    mass = (ctx.perception or {}).get("mass")
+    # the weight to expect: the perceived mass's, or with none perceived what the wrist
+    # measured at the lift
+    expected = float(mass) * 9.81 if mass is not None else ctx.memory.get("lift_payload_n")
+    if f_free is not None and expected is not None and float(expected) >= 0.5 \
+            and payload < p.min_payload_fraction * float(expected):
+        said = "expected" if mass is not None else "measured at the lift"
         return Outcome(False, "release", f"object lost before the release: wrist feels {payload:.2f} N of "
-                       f"{float(expected) * 9.81:.2f} N expected", {})
+                       f"{float(expected):.2f} N {said}", {})
     impact = 0.0
     speed = 0.0
     touched = False

@@ -36,7 +36,14 @@ from grasp_hal.control.primitives.preshape import (
     thin_object,
 )
 from grasp_hal.control.primitives.release import ReleaseParams, releasing
-from grasp_hal.control.primitives.transport import LiftParams, TransportParams, expected_weight, lifting, transporting
+from grasp_hal.control.primitives.transport import (
+    LiftParams,
+    TransportParams,
+    expected_weight,
+    lifting,
+    transporting,
+    volume_weight,
+)
 
 
 @dataclass(frozen=True)
@@ -239,6 +246,8 @@ def _object_choice(ctx: Context, per: dict, raw: dict) -> dict:
     enveloped cellphone needs to stay in the hand)."""
     thin = thin_object(ctx.perception)
     weight = expected_weight(ctx)
+    if weight is None:  # no mass perceived: the perceived volume at a nominal density
+        weight = volume_weight(ctx, per["lift"].nominal_density)
     light = weight is not None and weight < per["lift"].min_payload_n
     choice: dict[str, dict] = {}
     if thin:

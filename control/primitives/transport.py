@@ -35,6 +35,8 @@ class LiftParams:
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag (0.02 and inside the cap = the old law)")
     settle_s: float = param(0.3, 0.0, 3.0, "hold still this long after the lift before reading the payload [s]")
     accel: float = param(0.3, 0.0, 10.0, "ramp the lift's speed up at this rate [m/s^2] (0 = at once), so a held object is not jerked out of a friction grasp")
+    min_density: float = param(300.0, 10.0, 3000.0, "with the mass unknown, the least effective density assumed of the perceived volume [kg/m^3] (hollow tubes, packaged goods and wood are 300-900; foam, 30-150, is below it): an object that would weigh min_payload_n at it fails the hold when the wrist feels less; lighter ones go unchecked")
+    nominal_density: float = param(1000.0, 10.0, 10000.0, "with the mass unknown, the density taken for the perceived volume to judge whether the wrist can weigh the object (sequence's light-object choice) [kg/m^3]: water's, within common plastics' 900-1400")
 
 
 @dataclass(frozen=True)
@@ -92,14 +94,25 @@ def lifting(ctx: Context, p: LiftParams, state) -> Prim:  # noqa: ANN001
     metrics: dict = {"lift_height_m": lifted, "hold_checked_by": "nothing"}
     f_free = ctx.memory.get("f_free")
     expected = expected_weight(ctx)
+    ctx.memory.pop("lift_payload_n", None)
     if f_free is not None:
         payload = float(np.dot(fw - f_free, np.array([0, 0, 1.0])))  # the arm holds it up
         metrics["payload_n"] = payload
+        ctx.memory["lift_payload_n"] = payload  # the release's check, when the mass is unknown
         if expected is not None and expected >= p.min_payload_n:
             metrics["hold_checked_by"] = "wrist"
             if payload < p.min_payload_fraction * expected:
                 return Outcome(False, "lift", f"object not held: wrist feels {payload:.2f} N of "
                                f"{expected:.2f} N expected", metrics)
+        elif expected is None:  # no mass perceived: the wrist weighs it now
+            least = volume_weight(ctx, p.min_density)
+            if payload >= p.min_payload_n:
+                metrics["hold_checked_by"] = "wrist"
+            elif least is not None and least >= p.min_payload_n:
+                metrics["hold_checked_by"] = "wrist"
+                return Outcome(False, "lift", f"object not held: wrist feels {payload:.2f} N, under "
+                               f"{p.min_payload_n:g} N; its perceived volume at {p.min_density:g} kg/m^3 "
+                               f"weighs {least:.2f} N", metrics)
     if not ok and lifted < 0.8 * p.height:
         return Outcome(False, "lift", f"lifted only {lifted:.3f} m of {p.height:g} m", metrics)
     return Outcome(True, "lift", "", metrics)
@@ -119,6 +132,12 @@ def expected_weight(ctx: Context) -> float | None:
     """The perceived object's weight [N] (its spec's mass), None when unknown."""
     spec = (ctx.perception or {}).get("mass")
     return None if spec is None else float(spec) * G
+
+
+def volume_weight(ctx: Context, density: float) -> float | None:
+    """The weight [N] of the perceived volume at `density` [kg/m^3], None when no volume is known."""
+    v = (ctx.perception or {}).get("volume")
+    return None if v is None else float(v) * density * G
 
 
 def transport(ctx: Context, raw: dict) -> Prim:
