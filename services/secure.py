@@ -39,8 +39,12 @@ def acl() -> dict[str, Any]:
              "permission": "deny", "key_exprs": ["grasp/*/command"]},
             {"id": "no_motion_queries", "messages": ["query"], "flows": ["ingress"],
              "permission": "deny", "key_exprs": MOTION_KEYS},
-            {"id": "no_truth", "messages": ["query"], "flows": ["ingress"],
-             "permission": "deny", "key_exprs": ["grasp/*/sim/**"]},
+            # every sim/* key, every way: no asking for the truth or a reset, no hearing
+            # one, and no answering one (a queryable of its own would let a controller
+            # answer the evaluator's sim/object_pose)
+            {"id": "no_truth", "messages": ["put", "delete", "declare_subscriber", "query", "declare_queryable",
+                                            "reply"],
+             "flows": ["ingress", "egress"], "permission": "deny", "key_exprs": ["grasp/*/sim/**"]},
         ],
         "subjects": [
             {"id": "not_controller", "usernames": [u for u in USERS if u != "controller"]},

@@ -10,6 +10,7 @@ import time
 import msgpack
 import numpy as np
 import pytest
+import zenoh
 from _service_stack import launch
 
 from grasp_hal.hal.messages import decode_state
@@ -123,13 +124,38 @@ def test_commands_with_the_controllers_credentials_do_reach_the_driver(secured):
 
 
 def test_the_controller_cannot_ask_the_simulator_for_the_truth(secured):
-    """With the controller's credentials `sim/object_pose` (the true pose) and `sim/reset`
-    go unanswered; the operator's get answers."""
+    """With the controller's credentials every `sim/*` key (the true pose, a reset, a
+    fault, a video) goes unanswered; the operator's get answers."""
     stack, files, _ = secured
     ctl = _client(stack, files, "controller")
     op = _client(stack, files, "operator")
     op.reset(object="hammer", seed=1)
     assert "pos" in op.object_pose()
-    for key in (ctl.keys.sim_object_pose, ctl.keys.sim_reset):
+    for key in (ctl.keys.sim_object_pose, ctl.keys.sim_reset, ctl.keys.sim_fault, ctl.keys.sim_video):
         with pytest.raises((Unreachable, ServiceError)):
             ctl.query(key, {}, timeout=2.0)
+
+
+def test_the_controller_cannot_answer_for_the_simulator(secured):
+    """A queryable the controller declares on `sim/object_pose` never answers the
+    evaluator: every reply the operator gets is the driver's."""
+    stack, files, _ = secured
+    ctl = _client(stack, files, "controller")
+    op = _client(stack, files, "operator")
+    op.reset(object="hammer", seed=1)
+    fake = msgpack.packb({"pos": [9.0, 9.0, 9.0], "quat": [1.0, 0.0, 0.0, 0.0]})
+    called = []
+
+    def spoof(query):
+        called.append(True)
+        query.reply(query.key_expr, fake)
+
+    q = ctl.session.declare_queryable(ctl.keys.sim_object_pose, spoof)
+    try:
+        time.sleep(0.5)
+        replies = list(op.session.get(op.keys.sim_object_pose, target=zenoh.QueryTarget.ALL, timeout=3.0))
+        oks = [r.ok.payload.to_bytes() for r in replies if r.ok is not None]
+        assert oks and fake not in oks
+        assert not called
+    finally:
+        q.undeclare()
