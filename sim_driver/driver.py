@@ -142,8 +142,12 @@ class PerceptionError:
             out[k] = (lo, hi)
         if out.get("model") == "exact" and out.get("shape_m", 0.0) > 0:
             raise ValueError("perception_error.shape_m: the \"exact\" model has no shape error (give 0)")
-        if out.get("model") == "exact":
+        if out.get("model") == "exact" and out.get("mass_known") is False:
+            raise ValueError("perception_error.mass_known: the \"exact\" model has the masses (give true or omit it)")
+        if out.get("model") == "exact":  # the earlier model's defaults: no shape or surface error
             out.setdefault("shape_m", 0.0)
+            out.setdefault("mass_known", True)
+            out.setdefault("surface_height_m", (0.0, 0.0))
         return cls(**out)
 
     def to_dict(self) -> dict[str, Any]:

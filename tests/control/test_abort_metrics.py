@@ -9,6 +9,9 @@ from grasp_hal.evaluation.trials import trial_seed
 from grasp_hal.services.loopback import Loopback
 from grasp_hal.sim_driver.driver import SimDriver
 
+#: the trials these tests pin were drawn with the simulator's exact object model
+EXACT = {"model": "exact"}
+
 
 def _run_until_grasping(lb: Loopback, s: float) -> str:
     goal = lb.start("pick_and_place")
@@ -26,7 +29,7 @@ def _run_until_grasping(lb: Loopback, s: float) -> str:
 
 def test_an_aborted_pick_and_place_keeps_its_metrics_and_the_grasps_strain() -> None:
     lb = Loopback(SimDriver(object="maglite"), Engine())
-    lb.reset(object="maglite", seed=trial_seed(0, "maglite", 1))
+    lb.reset(object="maglite", seed=trial_seed(0, "maglite", 1), perception_error=EXACT)
     goal = _run_until_grasping(lb, 1.0)
     watch = lb.engine._goal.ctx.watches
     lb.hold("test")  # the driver leaves ACTIVE (as a tripped limit puts it in HOLD)
@@ -45,7 +48,7 @@ def test_an_aborted_pick_and_place_keeps_its_metrics_and_the_grasps_strain() -> 
 
 def test_a_cancelled_primitive_keeps_the_strain_of_its_watch() -> None:
     lb = Loopback(SimDriver(object="maglite"), Engine())
-    lb.reset(object="maglite", seed=trial_seed(0, "maglite", 1))
+    lb.reset(object="maglite", seed=trial_seed(0, "maglite", 1), perception_error=EXACT)
     goal = _run_until_grasping(lb, 0.5)
     lb.engine.cancel("test")
     for _ in range(3):

@@ -13,6 +13,9 @@ from grasp_hal.evaluation.trials import trial_seed
 from grasp_hal.services.loopback import Loopback
 from grasp_hal.sim_driver.driver import SimDriver
 
+#: the trials these tests pin were drawn with the simulator's exact object model
+EXACT = {"model": "exact"}
+
 
 def _state(raw):
     return SimpleNamespace(robot=SimpleNamespace(strain=SimpleNamespace(raw=tuple(raw))))
@@ -42,7 +45,7 @@ def test_the_span_is_from_the_first_states_and_the_body_sees_every_state():
 
 def test_the_baselines_closure_shows_in_its_strain():
     lb = Loopback(SimDriver(object="hammer"), Engine())
-    lb.reset(object="hammer", seed=trial_seed(0, "hammer", 0))
+    lb.reset(object="hammer", seed=trial_seed(0, "hammer", 0), perception_error=EXACT)
     r = lb.run("baseline_pick_and_place", max_s=60.0)
     assert r["stage"] not in ("approach",), r["reason"]  # it reached the object and closed
     # closing by position with 1.5 N m on a hammer strains the fingers it closes on

@@ -10,6 +10,9 @@ from grasp_hal.control.primitives.transport import squeeze
 from grasp_hal.hal.hand import FingerStatus, HandCommand, HandMode, HandState
 from grasp_hal.sim_driver.hand_model import BREAKAWAY_GAIN, HandModel
 
+#: the trials these tests pin were drawn with the simulator's exact object model
+EXACT = {"model": "exact"}
+
 
 def _hand(inner, outer, breakaway):
     return HandState(inner=np.array(inner), outer=np.array(outer), spread=0.0,
@@ -74,7 +77,7 @@ def test_a_grasp_stopped_at_its_strain_limit_leaves_the_fingers_where_they_are()
     from grasp_hal.sim_driver.driver import SimDriver
 
     lb = Loopback(SimDriver(object="pipe"), Engine())
-    lb.reset(object="pipe", seed=trial_seed(0, "pipe", 0))
+    lb.reset(object="pipe", seed=trial_seed(0, "pipe", 0), perception_error=EXACT)
     reply = lb.run("pick_and_place", {"params": {"retries": 0, "grasp": {"strain_limit": 200}}})
     assert reply["stage"] == "grasp" and "strain above limit" in reply["reason"], reply["reason"]
     before = lb.driver.read().hand.motor_position()
@@ -97,7 +100,7 @@ def test_a_cellphone_held_by_its_edges_does_not_creep_out_of_the_hand():
     from grasp_hal.sim_driver.driver import SimDriver
 
     lb = Loopback(SimDriver(object="cellphone"), Engine())
-    trial = lb.reset(object="cellphone", seed=trial_seed(0, "cellphone", 2))
+    trial = lb.reset(object="cellphone", seed=trial_seed(0, "cellphone", 2), perception_error=EXACT)
     start = np.array(trial["true"]["pos"])
     reply = lb.run("pick_and_place", {"params": {"retries": 0}})
     assert reply["success"], f"{reply['stage']}: {reply['reason']}"

@@ -17,6 +17,9 @@ from grasp_hal.evaluation.trials import trial_seed
 from grasp_hal.services.loopback import Loopback
 from grasp_hal.sim_driver.driver import SimDriver
 
+#: the trials these tests pin were drawn with the simulator's exact object model
+EXACT = {"model": "exact"}
+
 
 @pytest.fixture(scope="module")
 def hammer():
@@ -25,7 +28,7 @@ def hammer():
 
 @pytest.mark.parametrize("index", [13, 30])
 def test_a_surface_met_early_stops_the_descent(hammer, index):
-    trial = hammer.reset(object="hammer", seed=trial_seed(0, "hammer", index))
+    trial = hammer.reset(object="hammer", seed=trial_seed(0, "hammer", index), perception_error=EXACT)
     normal = np.array(trial["surface"]["normal"])
     assert np.degrees(np.arccos(normal[2])) > 5  # the perceived surface is tilted
     reply = hammer.run("launch", {})
@@ -41,6 +44,6 @@ def test_a_surface_met_early_stops_the_descent(hammer, index):
 
 
 def test_a_clear_descent_is_not_guarded(hammer):
-    hammer.reset(object="hammer", seed=trial_seed(0, "hammer", 0))
+    hammer.reset(object="hammer", seed=trial_seed(0, "hammer", 0), perception_error=EXACT)
     reply = hammer.run("launch", {})
     assert reply["success"] and reply["metrics"]["launch_guarded"] is False

@@ -8,9 +8,12 @@ from grasp_hal.control.engine import Engine
 from grasp_hal.services.loopback import Loopback
 from grasp_hal.sim_driver.driver import SimDriver
 
+#: the trials these tests pin were drawn with the simulator's exact object model
+EXACT = {"model": "exact"}
+
 
 def _launch(lb: Loopback, seed: int):
-    lb.reset(object="maglite", seed=seed)
+    lb.reset(object="maglite", seed=seed, perception_error=EXACT)
     r = lb.run("launch")
     return r, lb.driver.read()
 

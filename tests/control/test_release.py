@@ -15,11 +15,14 @@ from grasp_hal.evaluation.trials import DEFAULT_OFFSET, PLACE_TOLERANCE_M, REST_
 from grasp_hal.services.loopback import Loopback
 from grasp_hal.sim_driver.driver import SimDriver
 
+#: the trials these tests pin were drawn with the simulator's exact object model
+EXACT = {"model": "exact"}
+
 
 @pytest.mark.parametrize("index", [3, 10])
 def test_maglite_is_set_down_where_it_was_carried(index):
     lb = Loopback(SimDriver(object="maglite"), Engine())
-    trial = lb.reset(object="maglite", seed=trial_seed(0, "maglite", index))
+    trial = lb.reset(object="maglite", seed=trial_seed(0, "maglite", index), perception_error=EXACT)
     start = np.array(trial["true"]["pos"])
     reply = lb.run("pick_and_place", {})
     assert reply["success"], reply["reason"]

@@ -15,6 +15,9 @@ from grasp_hal.evaluation.trials import trial_seed
 from grasp_hal.services.loopback import Loopback
 from grasp_hal.sim_driver.driver import SimDriver
 
+#: the trials these tests pin were drawn with the simulator's exact object model
+EXACT = {"model": "exact"}
+
 SEED = trial_seed(0, "hammer", 6)
 AT_COM = {"launch": {"avoid_protrusions": False}}
 
@@ -25,7 +28,7 @@ def hammer():
 
 
 def test_without_retries_a_grasp_not_held_ends_the_trial_at_the_lift(hammer):
-    hammer.reset(object="hammer", seed=SEED)
+    hammer.reset(object="hammer", seed=SEED, perception_error=EXACT)
     reply = hammer.run("pick_and_place", {"params": {"retries": 0, **AT_COM}})
     assert not reply["success"] and reply["stage"] == "lift"
     assert reply["reason"].startswith("object not held")
@@ -33,7 +36,7 @@ def test_without_retries_a_grasp_not_held_ends_the_trial_at_the_lift(hammer):
 
 
 def test_a_retry_backs_off_and_grasps_again_at_the_other_station(hammer):
-    hammer.reset(object="hammer", seed=SEED)
+    hammer.reset(object="hammer", seed=SEED, perception_error=EXACT)
     reply = hammer.run("pick_and_place", {"params": AT_COM})
     att = reply["metrics"]["attempts"]
     assert len(att) == 2, att
@@ -58,7 +61,7 @@ def test_a_grasp_that_closed_on_nothing_backs_off_without_digging_the_tips_in():
     extra reach first."""
     pen = Loopback(SimDriver(object="pen"), Engine())
     pen.reset(object="pen", seed=trial_seed(0, "pen", 0),
-              perception_error={"position_m": [0.08, 0.08], "orientation_deg": [0.0, 0.0]})
+              perception_error={"model": "exact", "position_m": [0.08, 0.08], "orientation_deg": [0.0, 0.0]})
     tall = {"push_on_contact": False, "final_inner": 2.0, "f_attract": 2.0}
     reply = pen.run("pick_and_place", {"params": {"grasp": tall, "look_again": False}})
     att = reply["metrics"]["attempts"]
@@ -69,7 +72,7 @@ def test_a_grasp_that_closed_on_nothing_backs_off_without_digging_the_tips_in():
 
 
 def test_a_failure_that_is_not_a_lost_grasp_is_not_retried(hammer):
-    hammer.reset(object="hammer", seed=SEED)
+    hammer.reset(object="hammer", seed=SEED, perception_error=EXACT)
     # a grasp timeout is not a lost grasp: no retry
     reply = hammer.run("pick_and_place", {"params": {"grasp": {"timeout_s": 0.5}}})
     assert not reply["success"] and reply["stage"] == "grasp" and "timeout" in reply["reason"]
@@ -82,9 +85,9 @@ def test_the_launch_centres_the_hand_off_a_protruding_part(hammer):
     mass: F1/F2 would land on or beyond it. The launch centres the hand where
     F1/F2 (side by side, 33 mm either side with the 8 mm tip) and 1 cm of perception
     error stay on the handle, and cages the handle, not the head."""
-    hammer.reset(object="hammer", seed=trial_seed(0, "hammer", 0))
+    hammer.reset(object="hammer", seed=trial_seed(0, "hammer", 0), perception_error=EXACT)
     at_com = hammer.run("launch", {"params": {"avoid_protrusions": False}})
-    hammer.reset(object="hammer", seed=trial_seed(0, "hammer", 0))
+    hammer.reset(object="hammer", seed=trial_seed(0, "hammer", 0), perception_error=EXACT)
     off = hammer.run("launch", {})
     assert at_com["success"] and off["success"]
     assert at_com["metrics"]["station_cleared"] is False and off["metrics"]["station_cleared"] is True
@@ -97,7 +100,7 @@ def test_the_launch_centres_the_hand_off_a_protruding_part(hammer):
 
 def test_an_object_without_a_protruding_part_is_grasped_at_its_centre_of_mass():
     pipe = Loopback(SimDriver(object="pipe"), Engine())
-    pipe.reset(object="pipe", seed=trial_seed(0, "pipe", 0))
+    pipe.reset(object="pipe", seed=trial_seed(0, "pipe", 0), perception_error=EXACT)
     reply = pipe.run("launch", {})
     assert reply["success"] and reply["metrics"]["station_cleared"] is False
     assert reply["metrics"]["station_x"] == pytest.approx(0.0, abs=1e-9)
@@ -111,7 +114,7 @@ def test_off_a_protruding_part_the_hammer_is_held_under_the_strain_limit(hammer)
     never did): with the loopback sending as the service does, this seed reads 1146
     at 0.6 and 905 at 1.0 (governor off). What holds either way: the grasp at the
     cleared station succeeds under the limit."""
-    hammer.reset(object="hammer", seed=trial_seed(0, "hammer", 0))
+    hammer.reset(object="hammer", seed=trial_seed(0, "hammer", 0), perception_error=EXACT)
     reply = hammer.run("pick_and_place", {"params": {"retries": 0}})
     assert reply["success"], reply["reason"]
     assert reply["metrics"]["attempts"][0]["station_cleared"] is True
@@ -136,7 +139,7 @@ def test_a_look_replaces_the_perception_only_while_the_primitive_waits(delay_tic
     a look that comes in time replaces the goal's perception, a later one is dropped."""
     engine = Engine(primitives={"look": _look_primitive})
     lb = Loopback(SimDriver(object="pipe"), engine)
-    lb.reset(object="pipe", seed=3)
+    lb.reset(object="pipe", seed=3, perception_error=EXACT)
     pending = []
     engine.perceiver = lambda goal_id, look, seq: pending.append([delay_ticks, goal_id, look])
     tick = lb.tick

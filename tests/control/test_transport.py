@@ -12,11 +12,14 @@ from grasp_hal.control.engine import Engine
 from grasp_hal.services.loopback import Loopback
 from grasp_hal.sim_driver.driver import SimDriver
 
+#: the trials these tests pin were drawn with the simulator's exact object model
+EXACT = {"model": "exact"}
+
 
 @pytest.mark.parametrize("speed", [0.05, 0.10])
 def test_transport_keeps_to_its_speed_and_stops_at_the_destination(speed):
     lb = Loopback(SimDriver(object="pipe"), Engine())
-    lb.reset(object="pipe", seed=0)
+    lb.reset(object="pipe", seed=0, perception_error=EXACT)
     d = lb.driver
     lb.arm()
     lb.tick()
@@ -44,7 +47,7 @@ def test_transport_ramps_its_speed_up_and_records_its_series():
     cellphone trial 19 was shaken out of a two-finger grasp 0.3 s into the
     transport); the stage's time series (palm, strains, fingers) is kept."""
     lb = Loopback(SimDriver(object="pipe"), Engine())
-    lb.reset(object="pipe", seed=0)
+    lb.reset(object="pipe", seed=0, perception_error=EXACT)
     d = lb.driver
     lb.arm()
     lb.tick()

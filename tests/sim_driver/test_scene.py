@@ -131,7 +131,7 @@ def test_reset_trial_perception_error_matches_the_real_system() -> None:
 
 def test_surface_error_moves_and_tilts_only_the_perceived_surface() -> None:
     d = make_driver(active=False, object="maglite")
-    plain = d.reset_trial("maglite", seed=3)
+    plain = d.reset_trial("maglite", seed=3, perception_error={"surface_height_m": [0, 0]})
     err = {"position_m": [0.01, 0.02], "orientation_deg": [5, 10],
            "surface_height_m": [0.004, 0.005], "surface_tilt_deg": [6, 8]}
     tilted = d.reset_trial("maglite", seed=3, perception_error=err)
