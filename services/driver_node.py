@@ -36,6 +36,7 @@ import zenoh
 from grasp_hal.hal.driver import Driver, create_driver
 from grasp_hal.hal.errors import ConfigurationError, MessageError
 from grasp_hal.hal.hand import N_FINGERS
+from grasp_hal.hal.simulation import Diagnostics, SensorFaults, SimulatedTrials, VideoRecording
 from grasp_hal.hal.messages import (
     MAX_MESSAGE_BYTES,
     CommandMsg,
@@ -74,6 +75,22 @@ MAX_PENDING = 32
 RECENT = 64
 #: sim/fault faults whose value is a finger index.
 FINGER_FAULTS = ("strain_saturated", "finger_stuck")
+#: The requests a driver capability (`hal.simulation`) brings: kind -> (the `Keys`
+#: attribute of its key, the protocol the driver must implement, whether a driver
+#: without it refuses the request rather than leaving it unanswered).
+CAPABILITY_REQUESTS: dict[str, tuple[str, type, bool]] = {
+    "reset": ("sim_reset", SimulatedTrials, True),
+    "object_pose": ("sim_object_pose", SimulatedTrials, True),
+    "perceive": ("perceive", SimulatedTrials, False),
+    "fault": ("sim_fault", SensorFaults, True),
+    "video": ("sim_video", VideoRecording, True),
+}
+#: What each capability is, for a refusal.
+CAPABILITY_NAMES: dict[type, str] = {
+    SimulatedTrials: "simulated trials",
+    SensorFaults: "sensor fault injection",
+    VideoRecording: "offscreen video of its world",
+}
 
 
 @dataclass(frozen=True)
@@ -207,6 +224,7 @@ class DriverNode:
         self._ppid = os.getppid()
         self._orphan_at: float | None = None
         self._supervisor_seen = False
+        self.handlers = self._build_handlers()
         self.command_faults = CommandFaults.from_env()
         if self.command_faults is not None:
             log.warning("TEST-ONLY command fault injection: %s", self.command_faults.describe())
@@ -372,83 +390,134 @@ class DriverNode:
         return core.seq < at + core.delays.delay(at)
 
     def _handle(self, kind: str, req: dict[str, Any]) -> dict[str, Any]:
+        handler = self.handlers.get(kind)
+        if handler is None:
+            raise RequestError("internal", f"unknown request kind {kind!r}")
+        return handler(req)
+
+    def _build_handlers(self) -> dict[str, Any]:
+        """Request kind -> its handler: the ones every driver serves, and each
+        capability's (`CAPABILITY_REQUESTS`) where the driver has it, else its refusal."""
+        handlers: dict[str, Any] = {
+            "arm": self._arm,
+            "hold": self._hold,
+            "estop": self._estop,
+            "estop_bad": self._estop_bad,
+            "estop_topic": self._estop_topic,
+            "parent_lost": self._parent_lost,
+            "status": self._status,
+            "perception": self._driver_perception,
+        }
+        served = {
+            "reset": self._reset,
+            "perceive": self._perceive,
+            "object_pose": self._object_pose,
+            "fault": self._fault,
+            "video": self._video,
+        }
+        for kind, (_key, capability, _refused) in CAPABILITY_REQUESTS.items():
+            if isinstance(self.driver, capability):
+                handlers[kind] = served[kind]
+            else:
+                handlers[kind] = self._refusal(kind, capability)
+        return handlers
+
+    def _refusal(self, kind: str, capability: type) -> Any:
+        """The handler of a request the driver has no capability for: a clear refusal."""
+        key = getattr(self.keys, CAPABILITY_REQUESTS[kind][0])
+        name = key.removeprefix(self.keys.prefix + "/")
+        where = ""
+        if isinstance(self.driver, Diagnostics):
+            bus = self.driver.diagnostics().get("bus")
+            where = f" on {bus}" if bus else ""
+        if isinstance(self.driver, SimulatedTrials):
+            why = f"has no {CAPABILITY_NAMES[capability]}"
+        else:
+            why = ("drives a real robot: it has no simulated world (trials, truth, faults, video); "
+                   "for those launch --driver sim, or --driver barrett --bus emulator")
+        message = f"{name}: refused: the {self.config.driver} driver{where} {why}"
+
+        def refuse(req: dict[str, Any]) -> dict[str, Any]:
+            raise RequestError("unsupported", message)
+
+        return refuse
+
+    def _arm(self, req: dict[str, Any]) -> dict[str, Any]:
+        only_keys(req, {"release"}, "arm")
+        release = get_bool(req, "release", "arm")
+        return self.core.arm(release=release, now=time.monotonic())
+
+    def _hold(self, req: dict[str, Any]) -> dict[str, Any]:
+        only_keys(req, {"reason"}, "hold")
+        return self.core.hold("hold requested: " + (get_str(req, "reason", "hold") or "no reason given"))
+
+    def _estop_bad(self, req: dict[str, Any]) -> dict[str, Any]:
+        return self._estop(req, malformed=req["error"])
+
+    def _estop(self, req: dict[str, Any], malformed: str | None = None) -> dict[str, Any]:
         core = self.core
-        now = time.monotonic()
-        if kind == "arm":
-            only_keys(req, {"release"}, "arm")
-            release = get_bool(req, "release", "arm")
-            return core.arm(release=release, now=now)
-        if kind == "hold":
-            only_keys(req, {"reason"}, "hold")
-            return core.hold(
-                "hold requested: " + (get_str(req, "reason", "hold") or "no reason given")
-            )
-        if kind in ("estop", "estop_bad"):
-            try:
-                if kind == "estop_bad":
-                    raise RequestError("bad_request", req["error"])
-                only_keys(req, {"release", "reason"}, "estop")
-                release = get_bool(req, "release", "estop")
-                reason = get_str(req, "reason", "estop") or "requested"
-            except RequestError as exc:
-                core.estop(f"e-stop: malformed request ({exc.message})")
-                raise RequestError(
-                    "bad_request",
-                    f"{exc.message}; e-stop engaged anyway (a malformed e-stop request fails safe)",
-                    by="driver",
-                    mode="estop",
-                ) from None
-            if release:
-                return {"by": "driver", **core.release()}
-            # the state after `seq` (the next tick's) is the first one in ESTOP
-            return {"by": "driver", **core.estop(f"e-stop: {reason}"), "seq": core.seq}
-        if kind == "estop_topic":
-            core.estop(f"e-stop (topic): {req.get('reason') or 'requested'}")
-            return {}
-        if kind == "parent_lost":
-            self._orphaned(req["reason"])
-            return {}
-        if kind == "status":
-            only_keys(req, {"reset_stats"}, "status")
-            if get_bool(req, "reset_stats", "status"):
-                self._reset_stats()
-            return self.status()
-        if kind == "perception":
-            only_keys(req, set(), "driver/perception")
-            if self.perception is None:
-                raise RequestError("no_perception", "no trial has been reset yet (sim/reset)")
-            return self.perception
-        if kind == "reset":
-            return self._reset(req)
-        if kind == "perceive":
-            # served between ticks: the look is of the newest state (core.seq). A controller
-            # asks at the state it is answering and, in lockstep, sends that state's command
-            # only after the answer: the driver looks at the state that needs the command
-            # (`_look_early` holds an early query until then)
-            only_keys(req, {"at_seq"}, "perceive")
-            at = get_int(req, "at_seq", "perceive", max(core.seq, 0))
-            try:
-                scene = self.driver.perceive()
-            except ConfigurationError as exc:
-                raise RequestError("no_perception", str(exc)) from None
-            self.perception = scene
-            self.perception_pub.put(msgpack.packb(scene, use_bin_type=True))
-            return {**scene, "seq": core.seq, "late_ticks": max(0, core.seq - at)}
-        if kind == "fault":
-            return self._fault(req)
-        if kind == "object_pose":
-            only_keys(req, set(), "sim/object_pose")
-            pose = getattr(self.driver, "object_pose", None)
-            if pose is None:
-                raise RequestError("unsupported", "sim/object_pose: not a simulated driver")
-            try:
-                pos, quat = pose()
-            except ConfigurationError as exc:
-                raise RequestError("no_object", str(exc)) from None
-            return {"pos": pos, "quat": quat, "frame": "robot base (DH frame 0)"}
-        if kind == "video":
-            return self._video(req)
-        raise RequestError("internal", f"unknown request kind {kind!r}")
+        try:
+            if malformed is not None:
+                raise RequestError("bad_request", malformed)
+            only_keys(req, {"release", "reason"}, "estop")
+            release = get_bool(req, "release", "estop")
+            reason = get_str(req, "reason", "estop") or "requested"
+        except RequestError as exc:
+            core.estop(f"e-stop: malformed request ({exc.message})")
+            raise RequestError(
+                "bad_request",
+                f"{exc.message}; e-stop engaged anyway (a malformed e-stop request fails safe)",
+                by="driver",
+                mode="estop",
+            ) from None
+        if release:
+            return {"by": "driver", **core.release()}
+        # the state after `seq` (the next tick's) is the first one in ESTOP
+        return {"by": "driver", **core.estop(f"e-stop: {reason}"), "seq": core.seq}
+
+    def _estop_topic(self, req: dict[str, Any]) -> dict[str, Any]:
+        self.core.estop(f"e-stop (topic): {req.get('reason') or 'requested'}")
+        return {}
+
+    def _parent_lost(self, req: dict[str, Any]) -> dict[str, Any]:
+        self._orphaned(req["reason"])
+        return {}
+
+    def _status(self, req: dict[str, Any]) -> dict[str, Any]:
+        only_keys(req, {"reset_stats"}, "status")
+        if get_bool(req, "reset_stats", "status"):
+            self._reset_stats()
+        return self.status()
+
+    def _driver_perception(self, req: dict[str, Any]) -> dict[str, Any]:
+        only_keys(req, set(), "driver/perception")
+        if self.perception is None:
+            raise RequestError("no_perception", "no trial has been reset yet (sim/reset)")
+        return self.perception
+
+    def _perceive(self, req: dict[str, Any]) -> dict[str, Any]:
+        # served between ticks: the look is of the newest state (core.seq). A controller
+        # asks at the state it is answering and, in lockstep, sends that state's command
+        # only after the answer: the driver looks at the state that needs the command
+        # (`_look_early` holds an early query until then)
+        core = self.core
+        only_keys(req, {"at_seq"}, "perceive")
+        at = get_int(req, "at_seq", "perceive", max(core.seq, 0))
+        try:
+            scene = self.driver.perceive()
+        except ConfigurationError as exc:
+            raise RequestError("no_perception", str(exc)) from None
+        self.perception = scene
+        self.perception_pub.put(msgpack.packb(scene, use_bin_type=True))
+        return {**scene, "seq": core.seq, "late_ticks": max(0, core.seq - at)}
+
+    def _object_pose(self, req: dict[str, Any]) -> dict[str, Any]:
+        only_keys(req, set(), "sim/object_pose")
+        try:
+            pos, quat = self.driver.object_pose()
+        except ConfigurationError as exc:
+            raise RequestError("no_object", str(exc)) from None
+        return {"pos": pos, "quat": quat, "frame": "robot base (DH frame 0)"}
 
     def _video(self, req: dict[str, Any]) -> dict[str, Any]:
         only_keys(req, {"path", "fps", "stop"}, "sim/video")
@@ -500,9 +569,7 @@ class DriverNode:
 
     def _fault(self, req: dict[str, Any]) -> dict[str, Any]:
         only_keys(req, {"name", "value"}, "sim/fault")
-        fn = getattr(self.driver, "inject_fault", None)
-        if fn is None:
-            raise RequestError("unsupported", "sim/fault: not a simulated driver")
+        fn = self.driver.inject_fault
         name = get_str(req, "name", "sim/fault")
         value = req.get("value", True)
         if value is not None and (isinstance(value, float) or not isinstance(value, (bool, int))):
@@ -565,15 +632,11 @@ class DriverNode:
             ("status", k.driver_status),
             ("perception", k.driver_perception),
         ]
-        if hasattr(self.driver, "reset_trial"):
-            served += [
-                ("reset", k.sim_reset),
-                ("fault", k.sim_fault),
-                ("object_pose", k.sim_object_pose),
-                ("video", k.sim_video),
-            ]
-        if hasattr(self.driver, "perceive"):
-            served.append(("perceive", k.perceive))
+        for kind, (key, capability, refused) in CAPABILITY_REQUESTS.items():
+            # a request the driver cannot serve is refused where nothing else would answer
+            # it (sim/*); `perceive` is left to an outside perception source
+            if refused or isinstance(self.driver, capability):
+                served.append((kind, getattr(k, key)))
         for kind, key in served:
             self._decl.append(session.declare_queryable(key, self._on_query(kind), complete=True))
         if self.config.supervised:
@@ -693,6 +756,7 @@ class DriverNode:
             "latency_us": self.latency.summary(1e6),
             "tick_us": self.tick_time.summary(1e6),
             **({} if self.command_faults is None else {"fault_injection": self.command_faults.status()}),
+            **({"device": self.driver.diagnostics()} if isinstance(self.driver, Diagnostics) else {}),
         }
 
 
@@ -822,7 +886,7 @@ def _finite(x: Any) -> bool:
 
 def _simulated(driver: Driver) -> bool:
     """A simulated driver (it runs trials): the latency it models is ours to choose."""
-    return hasattr(driver, "reset_trial")
+    return isinstance(driver, SimulatedTrials)
 
 
 def resolve_latency(config: DriverNodeConfig, driver: Driver) -> float:
