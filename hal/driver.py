@@ -125,12 +125,13 @@ class Driver(abc.ABC):
 #: never loads MuJoCo and choosing `sim` never needs a CAN bus.
 DRIVERS: dict[str, str] = {
     "sim": "grasp_hal.sim_driver.driver:SimDriver",
-    "barrett": "grasp_hal.drivers.barrett.driver:BarrettDriver",
+    # a factory: the plain driver on a CAN adapter, the one with trials on the emulator
+    "barrett": "grasp_hal.drivers.barrett.emulated:create_barrett_driver",
 }
 
 
 def register_driver(name: str, target: str) -> None:
-    """Make a driver class (``"module:Class"``) available under `name`."""
+    """Make a driver class, or a factory returning a Driver (``"module:attr"``), available under `name`."""
     DRIVERS[name] = target
 
 

@@ -48,6 +48,9 @@ _F = ReplyKey("F", pr.FT_NODE)
 _T = ReplyKey("T", pr.FT_NODE)
 _A = ReplyKey("A", pr.FT_NODE)
 _SAFETY_MODE = prop_key(pr.SAFETY_NODE, pr.SafetyProp.MODE)
+#: Log the first this many frames that do not decode, then one line per LOG_EVERY.
+LOG_FIRST = 10
+LOG_EVERY = 1000
 
 
 def describe_node(node: int) -> str:
@@ -172,6 +175,13 @@ class BarrettDriver(Driver):
             for n in pr.HAND_NODES:
                 pucks.send_set(n, pr.MotorProp.TSTOP, cfg.hand_tstop_ms)
         self.puck_info = info
+        self._pucks = pucks
+        self._start_devices(pucks)
+
+    def _start_devices(self, pucks: PuckBus) -> None:
+        """The devices built from the pucks' CTS/IPNM, tared, the clock and the poll
+        schedule started, every sensor read once (the end of configure)."""
+        info = self.puck_info
         self.arm = BarrettArm(
             self, [info[n]["CTS"] for n in pr.ARM_NODES], [info[n]["IPNM"] for n in pr.ARM_NODES]
         )
@@ -180,8 +190,7 @@ class BarrettDriver(Driver):
         )
         self.ft = BarrettForceTorque(self._send_tare)
         self.strain = BarrettStrain()
-        self._pucks = pucks
-        if cfg.tare_on_configure:
+        if self.config.tare_on_configure:
             self.ft.tare()
         self._t0 = self._clock()
         self._cycle = 0
@@ -259,9 +268,35 @@ class BarrettDriver(Driver):
                     pucks.send_set(node, prop, value)
         expected = self._send_requests(pucks, *slots)
         replies = pucks.collect(expected, cfg.reply_timeout)
+        if replies.bad_frames:
+            self._log_bad_frames(pucks, replies.bad_frames)
         now = self.time()
         self._absorb(replies, now)
         self._check_silence(now)
+
+    def diagnostics(self) -> dict[str, Any]:
+        """The bus's counters: frames that did not decode (``bad_frames``), replies
+        nobody waited for (``stray_frames``), replies whose values made no sense
+        (``bad_values``), and the safety module's last mode."""
+        pucks = self._pucks
+        return {
+            "bus": pucks.name if pucks is not None else None,
+            "cycles": self._cycle,
+            "bad_frames": pucks.bad_frames if pucks is not None else 0,
+            "stray_frames": pucks.stray_frames if pucks is not None else 0,
+            "bad_values": self.bad_values,
+            "safety_mode": getattr(self.safety_mode, "name", None),
+            "fault": self.fault,
+        }
+
+    def _log_bad_frames(self, pucks: PuckBus, new: int) -> None:
+        total = pucks.bad_frames
+        # the first few, then one line per LOG_EVERY: a noisy bus must not flood the log
+        if total - new < LOG_FIRST or total // LOG_EVERY > (total - new) // LOG_EVERY:
+            log.warning(
+                "barrett driver: %d frame(s) on %s did not decode (%d so far); dropped, the "
+                "cycle goes on with the replies that did", new, pucks.name, total,
+            )
 
     def set_safety_mode(self, mode: SafetyMode) -> None:
         """Ask the safety module for `mode`: ESTOP always, ACTIVE -> IDLE; nothing else.

@@ -49,6 +49,11 @@ class EmulatedWamBus(VirtualBus):
         )
         self.emulator.start()
 
+    @property
+    def world(self) -> WamEmulator:
+        """The simulated world behind the bus (`hal.simulation.SimulatedTrials`): its trials."""
+        return self.emulator
+
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         super().send(msg, timeout)
         if self.lockstep:

@@ -90,6 +90,9 @@ class WamEmulator:
             as if a person had already pressed Shift+Activate).
         zeroed: whether the WAM's joint angles are known (safety ZERO).
         asleep: nodes that start in their monitor (STAT RESET) until woken.
+        attendant: a person stands at the pendant and presses Shift+Activate
+            once torques stream to an IDLE WAM (libbarrett's procedure: start
+            the controller, then activate); never releases an E-stop.
 
     Raises:
         ConfigurationError: a bad option; names it and what is allowed.
@@ -104,6 +107,7 @@ class WamEmulator:
         safety_mode: str = "IDLE",
         zeroed: bool = True,
         asleep: tuple[int, ...] | list[int] = (),
+        attendant: bool = False,
     ) -> None:
         if safety_mode not in SafetyMode.__members__:
             raise ConfigurationError(
@@ -116,9 +120,15 @@ class WamEmulator:
                 f"wam emulator: asleep={list(asleep)} is invalid ({bad}); allowed: motor "
                 f"pucks {list(pr.ARM_NODES + pr.HAND_NODES)}"
             )
+        if not isinstance(attendant, bool):
+            raise ConfigurationError(f"wam emulator: attendant={attendant!r} is invalid; allowed: true or false")
         if not isinstance(sim, (dict, type(None))):
             raise ConfigurationError(f"wam emulator: sim={sim!r} is invalid; allowed: a map")
         self.channel = channel
+        self.attendant = attendant
+        self.control_period = float(control_period)
+        #: Times the attendant pressed Shift+Activate.
+        self.activations = 0
         self.sim = SimDriver(control_period=control_period, **(sim or {}))
         self.sim.configure()
         for _ in range(SETTLE_CYCLES):
@@ -197,6 +207,33 @@ class WamEmulator:
         with self._lock:
             self.safety.shift_activate()
             self._sync_safety()
+
+    # ----------------------------------------------------------- trials
+
+    def reset_trial(self, **trial: Any) -> dict[str, Any]:
+        """A new trial in the world behind the bus (`SimDriver.reset_trial`'s arguments).
+
+        What a person does between two trials of the real robot: the WAM to IDLE
+        (its pucks drop their torques), the scene set up, the arm back at the
+        ready posture. Encoder zero, tare and the pucks' other properties stay.
+        A refused trial (ValueError) changes nothing.
+        """
+        with self._lock:
+            out = self.sim.reset_trial(**trial)  # checks its arguments before it changes anything
+            if self.safety.mode is SafetyMode.ACTIVE:
+                self.safety.mode = SafetyMode.IDLE
+            self.torques = {n: 0 for n in pr.ARM_NODES}
+            self._sync_safety()
+            self.hand.reset()
+            return out
+
+    def perceive(self) -> dict[str, Any]:
+        with self._lock:
+            return self.sim.perceive()
+
+    def object_pose(self) -> tuple[Any, Any]:
+        with self._lock:
+            return self.sim.object_pose()
 
     # ----------------------------------------------------------- frames
 
@@ -350,6 +387,11 @@ class WamEmulator:
         for n, v in zip(targets, values, strict=True):
             if n not in self.silent and self.pucks[n].awake:
                 self.torques[n] = v
+        if self.attendant and self.safety.mode is SafetyMode.IDLE:
+            # torques stream to an IDLE WAM: the person at the pendant activates it
+            self.safety.shift_activate()
+            self.activations += 1
+            self._sync_safety()
         return []
 
     # ---------------------------------------------------------- physics
