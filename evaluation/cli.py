@@ -19,7 +19,14 @@ from grasp_hal.evaluation.report import build_report, commit, markdown
 from grasp_hal.evaluation.runner import PAPER_ERROR, Progress, discover, plan, run_all
 from grasp_hal.evaluation.trials import split_of
 from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
-from grasp_hal.services.configs import add_latency_arguments, latency_flags
+from grasp_hal.services.configs import (
+    ConfigError,
+    add_driver_arguments,
+    driver_config_of,
+    driver_flags,
+    latency_flags,
+)
+from grasp_hal.services.configs import add_latency_arguments
 
 LIBRARY_DEFAULT = ["maglite", "screwdriver", "hammer"]  # the paper's Table 1
 
@@ -44,6 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "'{\"release\": {\"finger_speed\": 0.4}}': an ablation on the same seeds")
     p.add_argument("--baseline", action="store_true", help="also run the geometric baseline on the same seeds")
     add_latency_arguments(p)
+    add_driver_arguments(p)
     p.add_argument("--workers", type=int, default=1, help="simulated robots to start (wam0..wamK-1)")
     p.add_argument("--verbose", action="store_true",
                    help="the robots' log lines on the terminal (default: a file beside the report)")
@@ -107,6 +115,19 @@ def main(args: argparse.Namespace) -> int:
     if args.trials < 1 or args.workers < 1:
         print("eval: --trials and --workers must be >= 1", file=sys.stderr)
         return 2
+    try:  # refused here, not by every robot's launch
+        driver_config_of(args.driver, args.bus)
+    except ConfigError as exc:
+        print(f"eval: {exc}", file=sys.stderr)
+        return 2
+    if args.driver != "sim" and args.bus != "emulator":
+        print(f"eval: --driver {args.driver}: trials need a simulated world (--driver sim, or --driver "
+              "barrett --bus emulator)", file=sys.stderr)
+        return 2
+    if args.in_process and args.driver != "sim":
+        print("eval: --in-process runs the sim driver on the loopback; not with --driver "
+              f"{args.driver}", file=sys.stderr)
+        return 2
     try:
         objects = objects_of(args)
         err = parse_error(args)
@@ -153,7 +174,8 @@ def main(args: argparse.Namespace) -> int:
               "split": split_of(args.seed),
               "perception_error": err, "baseline": args.baseline, "params": params, "workers": args.workers,
               "command_latency": DEFAULT_COMMAND_LATENCY if args.command_latency is None else args.command_latency,
-              "latency_jitter": args.latency_jitter, "commit": commit()}
+              "latency_jitter": args.latency_jitter, "commit": commit(),
+              "driver": args.driver if args.bus is None else f"{args.driver} --bus {args.bus}"}
     if args.sweep:
         config["sweep"] = True
     kept: list = []
@@ -229,7 +251,7 @@ def main(args: argparse.Namespace) -> int:
                                             Path(tempfile.gettempdir()) / f"grasp-hal-eval-{os.getpid()}.log")
         if log:
             print(f"eval: the robots' logs go to {log} (--verbose: to the terminal)", file=sys.stderr)
-        with Stacks(args.workers, extra=latency_flags(args), log=log) as st:
+        with Stacks(args.workers, extra=latency_flags(args), log=log, driver=driver_flags(args)) as st:
             results = run(st.endpoint, args.workers)
     if kept:  # the report reads as one run's: sorted like run_all sorts
         results = sorted(kept + results, key=lambda r: (r.name, r.index, r.baseline))

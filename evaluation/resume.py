@@ -23,9 +23,9 @@ from typing import Any
 from grasp_hal.evaluation.trials import TrialResult, TrialSpec
 
 #: config fields that must match for the kept trials to belong to this run
-MUST_MATCH = ("seed", "perception_error", "params", "command_latency", "latency_jitter")
-#: what a report made before a field existed ran with (no latency was modelled then)
-BEFORE = {"command_latency": 0.0, "latency_jitter": 0.0}
+MUST_MATCH = ("seed", "perception_error", "params", "command_latency", "latency_jitter", "driver")
+#: what a report made before a field existed ran with (no latency was modelled then, the sim drove)
+BEFORE = {"command_latency": 0.0, "latency_jitter": 0.0, "driver": "sim"}
 
 
 class ResumeError(ValueError):

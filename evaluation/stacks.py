@@ -1,4 +1,4 @@
-"""Start K simulated robots (wam0..wamK-1), each its own stack of processes
+"""Start K simulated robots (the sim driver, or the Barrett driver on the emulated WAM) (wam0..wamK-1), each its own stack of processes
 (`grasp-hal launch`), all meeting on one Zenoh network."""
 
 from __future__ import annotations
@@ -22,9 +22,11 @@ class Stacks:
     """`with Stacks(k) as st:` then connect clients to `st.endpoint`."""
 
     def __init__(self, k: int, clock: str = "lockstep", extra: Sequence[str] = (),
-                 log: str | None = None) -> None:
-        """`log`: a file for the processes' log lines (None: this process's stderr)."""
+                 log: str | None = None, driver: Sequence[str] = ("--driver", "sim")) -> None:
+        """`log`: a file for the processes' log lines (None: this process's stderr);
+        `driver`: the driver's `grasp-hal launch` flags (``--driver``, ``--bus``)."""
         self.k = k
+        self.driver = list(driver)
         self.log = log
         self.clock = clock
         self.extra = list(extra)
@@ -35,7 +37,7 @@ class Stacks:
 
     def __enter__(self) -> Stacks:
         for i, robot in enumerate(self.robots):
-            cmd = [sys.executable, "-m", "grasp_hal", "launch", "--driver", "sim", "--robot", robot,
+            cmd = [sys.executable, "-m", "grasp_hal", "launch", *self.driver, "--robot", robot,
                    "--clock", self.clock, *self.extra]
             if i == 0:
                 cmd += ["--listen", self.endpoint]

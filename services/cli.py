@@ -17,7 +17,13 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from grasp_hal.services.configs import ConfigError, add_latency_arguments, load_json_arg
+from grasp_hal.services.configs import (
+    ConfigError,
+    add_driver_arguments,
+    add_latency_arguments,
+    driver_config_of,
+    load_json_arg,
+)
 from grasp_hal.services.keys import DEFAULT_ROBOT, KeyExprError
 from grasp_hal.services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfigError
 
@@ -56,11 +62,11 @@ def cmd_launch(args: argparse.Namespace) -> int:
     driver_config = (
         load_json_arg(args.driver_config, "--driver-config") if args.driver_config else {}
     )
-    if args.object:
-        if args.driver != "sim":
-            print("grasp-hal launch: --object is for the sim driver only", file=sys.stderr)
-            return EXIT_ERROR
-        driver_config["object"] = args.object
+    try:
+        driver_config = driver_config_of(args.driver, args.bus, driver_config, args.object)
+    except ConfigError as exc:
+        print(f"grasp-hal launch: {exc}", file=sys.stderr)
+        return EXIT_ERROR
     extra: dict[str, Any] = {}
     if args.primitives:
         extra["primitives"] = args.primitives
@@ -294,7 +300,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, handler)
     params = load_json_arg(args.params, "--params") if args.params else None
+    try:
+        driver_config = driver_config_of(args.driver, args.bus, None, args.object)
+    except ConfigError as exc:
+        print(f"grasp-hal demo: {exc}", file=sys.stderr)
+        return EXIT_ERROR
     return main(
+        driver=args.driver,
+        driver_config=driver_config,
         object_name=args.object,
         seed=args.seed,
         timeout=args.timeout,
@@ -340,9 +353,7 @@ def add_commands(sub: Any) -> None:
     p = sub.add_parser(
         "launch", help="run the supervisor, driver and controller until SIGINT/SIGTERM"
     )
-    p.add_argument(
-        "--driver", default="sim", help="HAL driver: sim or barrett (default %(default)s)"
-    )
+    add_driver_arguments(p)
     p.add_argument("--driver-config", metavar="JSON", help="driver keyword config, JSON or @FILE")
     p.add_argument("--robot", default=DEFAULT_ROBOT)
     p.add_argument("--clock", choices=["realtime", "lockstep"], default="realtime")
@@ -358,7 +369,7 @@ def add_commands(sub: Any) -> None:
                    help='deployment JSON: {"router": R.json5, "driver": D.json5, "controller": C.json5, '
                         '"child_mode": "client"} (paths relative to it), e.g. deploy/secure.json')
     p.add_argument("--record", metavar="FILE.mcap", help="record state, commands and events to MCAP")
-    p.add_argument("--object", help="sim: object placed in the scene at start")
+    p.add_argument("--object", help="sim (or --bus emulator): object placed in the scene at start")
     p.add_argument("--watchdog-ms", type=float, default=10.0, help="command watchdog [ms]")
     add_latency_arguments(p)
     p.add_argument(
@@ -465,6 +476,7 @@ def add_commands(sub: Any) -> None:
     b.set_defaults(fn=cmd_bench)
 
     p = sub.add_parser("demo", help="lockstep sim stack, reset a trial, pick and place, shut down")
+    add_driver_arguments(p)
     p.add_argument("--object", default="pipe")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--video", metavar="FILE.mp4", help="render the run offscreen into this file")

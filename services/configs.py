@@ -129,3 +129,59 @@ def latency_flags(args: Any) -> list[str]:
     if getattr(args, "latency_jitter", 0.0):
         out += ["--latency-jitter", repr(float(args.latency_jitter))]
     return out
+
+
+#: ``--bus`` of the Barrett driver: its CAN adapter, or the WAM emulated at the CAN level.
+BUSES = ("adapter", "emulator")
+
+
+def add_driver_arguments(p: Any, object_help: str | None = None) -> None:
+    """``--driver NAME`` and ``--bus adapter|emulator`` (the Barrett driver's bus)."""
+    p.add_argument("--driver", default="sim", help="HAL driver: sim or barrett (default %(default)s)")
+    p.add_argument("--bus", choices=BUSES, default=None,
+                   help="barrett: 'adapter' (the arm's CAN adapter, driver config can_backend and "
+                        "can_interface; the default) or 'emulator' (the WAM emulated at the CAN level, "
+                        "MuJoCo behind it and a person at the pendant who activates it; it runs trials)")
+
+
+def driver_config_of(driver: str, bus: str | None, config: dict[str, Any] | None = None,
+                     object_name: str | None = None) -> dict[str, Any]:
+    """The driver's keyword config from the command line: `config` (``--driver-config``)
+    with ``--bus`` and ``--object`` put where the driver takes them.
+
+    Raises:
+        ConfigError: ``--bus`` without the Barrett driver, ``--object`` without a
+            simulated scene, or a ``--bus`` the driver config contradicts.
+    """
+    out = dict(config or {})
+    if bus is not None and driver != "barrett":
+        raise ConfigError(f"--bus {bus}: only the barrett driver has a bus (this is --driver {driver})")
+    if bus == "emulator":
+        if out.get("can_bus", "emulator") != "emulator":
+            raise ConfigError(f"--bus emulator: the driver config says can_bus={out['can_bus']!r}")
+        options = out.get("can_bus_options") or {}
+        if not isinstance(options, dict):
+            raise ConfigError("--driver-config: can_bus_options: expected a map of the emulator's options")
+        options = {"attendant": True, **options}
+        if object_name:
+            sim = options.get("sim") or {}
+            if not isinstance(sim, dict):
+                raise ConfigError("--driver-config: can_bus_options.sim: expected a map of the sim's options")
+            options["sim"] = {**sim, "object": object_name}
+        out.update(can_bus="emulator", can_bus_options=options)
+    elif object_name:
+        if driver != "sim":
+            raise ConfigError("--object: for a simulated scene only (--driver sim, or --driver barrett "
+                              "--bus emulator)")
+        out["object"] = object_name
+    if bus == "adapter" and out.get("can_bus", "adapter") != "adapter":
+        raise ConfigError(f"--bus adapter: the driver config says can_bus={out['can_bus']!r}")
+    return out
+
+
+def driver_flags(args: Any) -> list[str]:
+    """The driver flags of `args` as `grasp-hal launch` arguments (for child stacks)."""
+    out = ["--driver", getattr(args, "driver", "sim") or "sim"]
+    if getattr(args, "bus", None):
+        out += ["--bus", args.bus]
+    return out

@@ -24,11 +24,18 @@ def main(
     command_latency: float | None = None,
     latency_jitter: float = 0.0,
     as_json: bool = False,
+    driver: str = "sim",
+    driver_config: dict[str, Any] | None = None,
 ) -> int:
-    """0 when the primitive succeeds, 1 when it fails, 2 when the stack did not come up."""
+    """0 when the primitive succeeds, 1 when it fails, 2 when the stack did not come up.
+
+    `driver` and `driver_config`: the driver to run it through (the sim's with the
+    object in its scene by default; ``barrett`` on the emulator's bus runs trials too)."""
     ep = f"tcp/127.0.0.1:{free_port()}"
     config = SupervisorConfig(
-        listen=(ep,), clock=clock, driver_config={"object": object_name}, log_level="WARNING",
+        listen=(ep,), clock=clock, driver=driver,
+        driver_config={"object": object_name} if driver_config is None else driver_config,
+        log_level="WARNING",
         command_latency=command_latency, latency_jitter=latency_jitter,
     )
     sup = Supervisor(config)
@@ -39,7 +46,7 @@ def main(
             print(f"grasp-hal demo: {exc}", file=sys.stderr)
             return 2
         print(
-            f"demo: stack up on {ep} ({clock}); resetting a trial: {object_name}, seed {seed}",
+            f"demo: stack up on {ep} ({clock}, driver {driver}); resetting a trial: {object_name}, seed {seed}",
             file=sys.stderr,
         )
         with Client([ep]) as c:
