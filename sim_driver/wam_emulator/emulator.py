@@ -93,6 +93,9 @@ class WamEmulator:
         attendant: a person stands at the pendant and presses Shift+Activate
             once torques stream to an IDLE WAM (libbarrett's procedure: start
             the controller, then activate); never releases an E-stop.
+        noise_every: a noisy bus, for tests: every this many physics steps one
+            malformed reply reaches the driver before the real ones (a position
+            of 2 bytes, a property reply of 1, an F/T triplet of 3, in turn); 0: none.
 
     Raises:
         ConfigurationError: a bad option; names it and what is allowed.
@@ -108,6 +111,7 @@ class WamEmulator:
         zeroed: bool = True,
         asleep: tuple[int, ...] | list[int] = (),
         attendant: bool = False,
+        noise_every: int = 0,
     ) -> None:
         if safety_mode not in SafetyMode.__members__:
             raise ConfigurationError(
@@ -120,12 +124,19 @@ class WamEmulator:
                 f"wam emulator: asleep={list(asleep)} is invalid ({bad}); allowed: motor "
                 f"pucks {list(pr.ARM_NODES + pr.HAND_NODES)}"
             )
+        if isinstance(noise_every, bool) or not isinstance(noise_every, int) or noise_every < 0:
+            raise ConfigurationError(
+                f"wam emulator: noise_every={noise_every!r} is invalid; allowed: an integer >= 0 (0: none)"
+            )
         if not isinstance(attendant, bool):
             raise ConfigurationError(f"wam emulator: attendant={attendant!r} is invalid; allowed: true or false")
         if not isinstance(sim, (dict, type(None))):
             raise ConfigurationError(f"wam emulator: sim={sim!r} is invalid; allowed: a map")
         self.channel = channel
         self.attendant = attendant
+        self.noise_every = noise_every
+        #: Malformed replies sent (`noise_every`).
+        self.noise_sent = 0
         self.control_period = float(control_period)
         #: Times the attendant pressed Shift+Activate.
         self.activations = 0
@@ -294,9 +305,11 @@ class WamEmulator:
         if not data[0] & pr.SET_MASK:
             if len(data) != 1:
                 return self._note("malformed", f"to {to_id:#x}: GET of {len(data)} bytes, expected 1")
+            out: list[can.Message] = []
             if to_id == pr.Group.WAM and prop == M.P:
                 self._tick()
-            out: list[can.Message] = []
+                if self.noise_every and self.stats.ticks % self.noise_every == 0:
+                    out.append(self._noise())
             for n in targets:
                 if n not in self.silent:
                     out += self._get(n, prop)
@@ -407,6 +420,16 @@ class WamEmulator:
         sim.cycle()
         self.hand.after_step()
         self.stats.ticks += 1
+
+    def _noise(self) -> can.Message:
+        """One malformed reply of arm puck 1 or the F/T sensor (`noise_every`)."""
+        kind = self.noise_sent % 3
+        self.noise_sent += 1
+        if kind == 0:
+            return _reply(pr.ARM_NODES[0], pr.Group.MOTOR_POSITION, b"\x01\x02")
+        if kind == 1:
+            return _reply(pr.ARM_NODES[0], pr.Group.OTHER, bytes([pr.SET_MASK | M.MODE]))
+        return _reply(pr.FT_NODE, pr.Group.FT_FORCE, b"\x01\x02\x03")
 
     def _sync_safety(self) -> None:
         """The sim's lifecycle follows the safety module: torques act only while ACTIVE."""
