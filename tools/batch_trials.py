@@ -23,9 +23,23 @@ ap.add_argument("--indices", default="", help="comma-separated trial indices ins
 ap.add_argument("--primitive", default="pick_and_place")
 ap.add_argument("--perception-error", default="", help="JSON, as grasp-hal eval's (default the paper's)")
 ap.add_argument("--params", default="{}", help="pick_and_place params (JSON), e.g. '{\"grasp\": {\"f_attract\": 4}}'")
+ap.add_argument("--driver", choices=["sim", "emulator"], default="sim",
+                help="emulator: the Barrett driver on the emulated WAM (with its attendant)")
+ap.add_argument("--driver-config", default="{}", help="extra driver config (JSON), e.g. '{\"hand_period\": 0.008}'")
 a = ap.parse_args()
+
+
+def make_driver(obj):
+    extra = json.loads(a.driver_config)
+    if a.driver == "sim":
+        return SimDriver(object=obj, **extra)
+    from grasp_hal.hal.driver import create_driver
+    options = {"attendant": True, "sim": {"object": obj}, **extra.pop("can_bus_options", {})}
+    return create_driver("barrett", can_bus="emulator", can_bus_options=options, **extra)
+
+
 for obj in a.objects.split(","):
-    lb = Loopback(SimDriver(object=obj), Engine())
+    lb = Loopback(make_driver(obj), Engine())
     for mode in (a.modes.split(",") if a.modes else [None]):
         ok = 0
         indices = [int(x) for x in a.indices.split(",")] if a.indices else range(a.start, a.start + a.n)
@@ -47,3 +61,4 @@ for obj in a.objects.split(","):
                   f"err {err:.3f} dz {moved[2]:+.3f} sim {r['duration_s']:.1f} wall {time.time() - t:.1f} "
                   f"strain {np.max(r['metrics'].get('max_strain_delta', [0])):.0f} {r['reason'][:70]}", flush=True)
         print(f"== {obj} {mode}: {ok}/{len(indices)}", flush=True)
+    lb.driver.shutdown()
