@@ -23,10 +23,11 @@ from typing import Any
 from grasp_hal.evaluation.trials import TrialResult, TrialSpec
 
 #: config fields that must match for the kept trials to belong to this run
-MUST_MATCH = ("seed", "perception_error", "params", "command_latency", "latency_jitter", "controller_rate")
-#: what a report made before a field existed ran with (no latency was modelled then, and
-#: the controller ran at the driver's 500 Hz)
-BEFORE = {"command_latency": 0.0, "latency_jitter": 0.0, "controller_rate": 500.0}
+MUST_MATCH = ("seed", "perception_error", "params", "command_latency", "latency_jitter", "controller_rate",
+              "driver")
+#: what a report made before a field existed ran with (no latency was modelled then, the
+#: controller ran at the driver's 500 Hz, the sim drove)
+BEFORE = {"command_latency": 0.0, "latency_jitter": 0.0, "controller_rate": 500.0, "driver": "sim"}
 
 
 class ResumeError(ValueError):

@@ -90,6 +90,12 @@ class WamEmulator:
             as if a person had already pressed Shift+Activate).
         zeroed: whether the WAM's joint angles are known (safety ZERO).
         asleep: nodes that start in their monitor (STAT RESET) until woken.
+        attendant: a person stands at the pendant and presses Shift+Activate
+            once torques stream to an IDLE WAM (libbarrett's procedure: start
+            the controller, then activate); never releases an E-stop.
+        noise_every: a noisy bus, for tests: every this many physics steps one
+            malformed reply reaches the driver before the real ones (a position
+            of 2 bytes, a property reply of 1, an F/T triplet of 3, in turn); 0: none.
 
     Raises:
         ConfigurationError: a bad option; names it and what is allowed.
@@ -104,6 +110,8 @@ class WamEmulator:
         safety_mode: str = "IDLE",
         zeroed: bool = True,
         asleep: tuple[int, ...] | list[int] = (),
+        attendant: bool = False,
+        noise_every: int = 0,
     ) -> None:
         if safety_mode not in SafetyMode.__members__:
             raise ConfigurationError(
@@ -116,9 +124,22 @@ class WamEmulator:
                 f"wam emulator: asleep={list(asleep)} is invalid ({bad}); allowed: motor "
                 f"pucks {list(pr.ARM_NODES + pr.HAND_NODES)}"
             )
+        if isinstance(noise_every, bool) or not isinstance(noise_every, int) or noise_every < 0:
+            raise ConfigurationError(
+                f"wam emulator: noise_every={noise_every!r} is invalid; allowed: an integer >= 0 (0: none)"
+            )
+        if not isinstance(attendant, bool):
+            raise ConfigurationError(f"wam emulator: attendant={attendant!r} is invalid; allowed: true or false")
         if not isinstance(sim, (dict, type(None))):
             raise ConfigurationError(f"wam emulator: sim={sim!r} is invalid; allowed: a map")
         self.channel = channel
+        self.attendant = attendant
+        self.noise_every = noise_every
+        #: Malformed replies sent (`noise_every`).
+        self.noise_sent = 0
+        self.control_period = float(control_period)
+        #: Times the attendant pressed Shift+Activate.
+        self.activations = 0
         self.sim = SimDriver(control_period=control_period, **(sim or {}))
         self.sim.configure()
         for _ in range(SETTLE_CYCLES):
@@ -198,6 +219,33 @@ class WamEmulator:
             self.safety.shift_activate()
             self._sync_safety()
 
+    # ----------------------------------------------------------- trials
+
+    def reset_trial(self, **trial: Any) -> dict[str, Any]:
+        """A new trial in the world behind the bus (`SimDriver.reset_trial`'s arguments).
+
+        What a person does between two trials of the real robot: the WAM to IDLE
+        (its pucks drop their torques), the scene set up, the arm back at the
+        ready posture. Encoder zero, tare and the pucks' other properties stay.
+        A refused trial (ValueError) changes nothing.
+        """
+        with self._lock:
+            out = self.sim.reset_trial(**trial)  # checks its arguments before it changes anything
+            if self.safety.mode is SafetyMode.ACTIVE:
+                self.safety.mode = SafetyMode.IDLE
+            self.torques = {n: 0 for n in pr.ARM_NODES}
+            self._sync_safety()
+            self.hand.reset()
+            return out
+
+    def perceive(self) -> dict[str, Any]:
+        with self._lock:
+            return self.sim.perceive()
+
+    def object_pose(self) -> tuple[Any, Any]:
+        with self._lock:
+            return self.sim.object_pose()
+
     # ----------------------------------------------------------- frames
 
     def handle(self, msg: can.Message) -> list[can.Message]:
@@ -257,9 +305,11 @@ class WamEmulator:
         if not data[0] & pr.SET_MASK:
             if len(data) != 1:
                 return self._note("malformed", f"to {to_id:#x}: GET of {len(data)} bytes, expected 1")
+            out: list[can.Message] = []
             if to_id == pr.Group.WAM and prop == M.P:
                 self._tick()
-            out: list[can.Message] = []
+                if self.noise_every and self.stats.ticks % self.noise_every == 0:
+                    out.append(self._noise())
             for n in targets:
                 if n not in self.silent:
                     out += self._get(n, prop)
@@ -350,6 +400,11 @@ class WamEmulator:
         for n, v in zip(targets, values, strict=True):
             if n not in self.silent and self.pucks[n].awake:
                 self.torques[n] = v
+        if self.attendant and self.safety.mode is SafetyMode.IDLE:
+            # torques stream to an IDLE WAM: the person at the pendant activates it
+            self.safety.shift_activate()
+            self.activations += 1
+            self._sync_safety()
         return []
 
     # ---------------------------------------------------------- physics
@@ -365,6 +420,16 @@ class WamEmulator:
         sim.cycle()
         self.hand.after_step()
         self.stats.ticks += 1
+
+    def _noise(self) -> can.Message:
+        """One malformed reply of arm puck 1 or the F/T sensor (`noise_every`)."""
+        kind = self.noise_sent % 3
+        self.noise_sent += 1
+        if kind == 0:
+            return _reply(pr.ARM_NODES[0], pr.Group.MOTOR_POSITION, b"\x01\x02")
+        if kind == 1:
+            return _reply(pr.ARM_NODES[0], pr.Group.OTHER, bytes([pr.SET_MASK | M.MODE]))
+        return _reply(pr.FT_NODE, pr.Group.FT_FORCE, b"\x01\x02\x03")
 
     def _sync_safety(self) -> None:
         """The sim's lifecycle follows the safety module: torques act only while ACTIVE."""
