@@ -23,11 +23,11 @@ from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
 from grasp_hal.services.configs import (
     ConfigError,
     add_driver_arguments,
+    add_latency_arguments,
     driver_config_of,
     driver_flags,
     latency_flags,
 )
-from grasp_hal.services.configs import add_latency_arguments
 
 LIBRARY_DEFAULT = ["maglite", "screwdriver", "hammer"]  # the paper's Table 1
 
@@ -113,7 +113,8 @@ def parse_error(args: argparse.Namespace) -> dict[str, Any]:
     try:  # refused here, not at every trial's reset once the robots are up
         PerceptionError.from_dict(err)
     except ValueError as exc:
-        raise SystemExit(f"--perception-error/--surface-error/--surface-tilt-error/--shape-error/--perceive: {exc}") from None
+        flags = "--perception-error/--surface-error/--surface-tilt-error/--shape-error/--perceive"
+        raise SystemExit(f"{flags}: {exc}") from None
     return err
 
 
@@ -158,7 +159,7 @@ def main(args: argparse.Namespace) -> int:
     if args.params:
         from grasp_hal.control.params import ParamError
         from grasp_hal.control.primitives.sequence import stage_params
-        from grasp_hal.services.configs import ConfigError, load_json_arg
+        from grasp_hal.services.configs import load_json_arg
 
         try:  # refused here, with the field named, not at every trial
             params = load_json_arg(args.params, "--params")

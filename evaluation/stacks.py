@@ -1,5 +1,6 @@
-"""Start K simulated robots (the sim driver, or the Barrett driver on the emulated WAM) (wam0..wamK-1), each its own stack of processes
-(`grasp-hal launch`), all meeting on one Zenoh network."""
+"""Start K simulated robots (wam0..wamK-1: the sim driver, or the Barrett driver on
+the emulated WAM), each its own stack of processes (`grasp-hal launch`), all meeting
+on one Zenoh network."""
 
 from __future__ import annotations
 

@@ -36,7 +36,6 @@ import zenoh
 from grasp_hal.hal.driver import Driver, create_driver
 from grasp_hal.hal.errors import ConfigurationError, MessageError
 from grasp_hal.hal.hand import N_FINGERS
-from grasp_hal.hal.simulation import Diagnostics, SensorFaults, SimulatedTrials, VideoRecording
 from grasp_hal.hal.messages import (
     MAX_MESSAGE_BYTES,
     CommandMsg,
@@ -45,6 +44,7 @@ from grasp_hal.hal.messages import (
     decode_command,
     encode_state,
 )
+from grasp_hal.hal.simulation import Diagnostics, SensorFaults, SimulatedTrials, VideoRecording
 from grasp_hal.runtime.driver_core import CLOCKS, CoreConfig, DriverCore, default_watchdog, state_every
 from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
 from grasp_hal.runtime.safety import SafetyLimits

@@ -22,7 +22,8 @@ def _tilted(quat, axis, deg):
 @pytest.mark.parametrize("axis,deg", [((1, 0, 0), 5), ((1, 0, 0), 10), ((0, 1, 0), 5), ((0, 1, 0), 10)])
 def test_landing_from_a_tilted_palm(axis, deg):
     lb = Loopback(SimDriver(object="pipe"), Engine())
-    trial = lb.reset(object="pipe", seed=3, perception_error={"model": "exact", "position_m": [0, 0], "orientation_deg": [0, 0]})
+    exact = {"model": "exact", "position_m": [0, 0], "orientation_deg": [0, 0]}
+    trial = lb.reset(object="pipe", seed=3, perception_error=exact)
     per = lb.engine.perception
     q = _tilted(np.array(trial["true"]["quat"]), axis, deg)
     from grasp_hal.control.perception import parse_perception

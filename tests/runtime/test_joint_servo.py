@@ -105,7 +105,7 @@ def test_states_every_nth_period_from_the_arm_the_servo_between_and_hold_past_th
     assert core.servo.active and core.driver.lifecycle.value == "active"
     assert np.abs(np.array(core.last_robot.arm.q) - here).max() < 1e-3  # held where it was
     # the controller goes silent: the servo carries the arm, then the watchdog holds
-    for i in range(12):
+    for _ in range(12):
         core.tick(None, 0.0)
         if core.mode != Mode.ACTIVE:
             break
