@@ -47,9 +47,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--shape-error", type=float, default=None, metavar="M",
                    help="each perceived part's sizes and position coordinates off by up to this [m] (uniform, "
                         "either sign; at most 0.02); default 0.002 (0, and no other, with --perceive exact)")
-    p.add_argument("--mass-known", action="store_true",
-                   help="the perceived parts carry their true masses (default: no mass; the wrist weighs the "
-                        "payload once lifted)")
+    p.add_argument("--mass-unknown", action="store_true",
+                   help="the perceived parts carry no mass (default: their masses, as an object catalogue "
+                        "gives them): the wrist weighs the payload once lifted, and the centre of mass is "
+                        "taken at the centre of the parts' volume")
     p.add_argument("--perceive", choices=("parts", "box", "exact"), default="parts",
                    help="the perceived object model: parts (each part's shape with the shape error), box (only "
                         "the oriented bounding box), exact (the simulator's own model with masses and a "
@@ -104,7 +105,9 @@ def parse_error(args: argparse.Namespace) -> dict[str, Any]:
     err.setdefault("shape_m", args.shape_error if args.shape_error is not None else (0.0 if exact else 0.002))
     if args.shape_error is not None:
         err["shape_m"] = float(args.shape_error)
-    err.setdefault("mass_known", bool(args.mass_known or exact))
+    if args.mass_unknown and exact:
+        raise SystemExit("--mass-unknown: the exact model has the masses (use --perceive parts or box)")
+    err.setdefault("mass_known", not args.mass_unknown)
     err.setdefault("model", args.perceive)
     if args.surface_tilt_error:
         err["surface_tilt_deg"] = [0.0, float(args.surface_tilt_error)]
@@ -113,7 +116,7 @@ def parse_error(args: argparse.Namespace) -> dict[str, Any]:
     try:  # refused here, not at every trial's reset once the robots are up
         PerceptionError.from_dict(err)
     except ValueError as exc:
-        flags = "--perception-error/--surface-error/--surface-tilt-error/--shape-error/--perceive"
+        flags = "--perception-error/--surface-error/--surface-tilt-error/--shape-error/--mass-unknown/--perceive"
         raise SystemExit(f"{flags}: {exc}") from None
     return err
 

@@ -75,7 +75,8 @@ class Sensed:
 
 
 #: What the perceived scene gives of the object (PerceptionError.model): "parts", each
-#: part's shape and position with the shape error and no mass; "box", only the oriented
+#: part's shape and position with the shape error (and its mass unless mass_known is
+#: false); "box", only the oriented
 #: bounding box; "exact", the simulator's own model (every part's exact size, mass and
 #: friction, a horizontal position error, the surface from the object's axes), the model
 #: of the runs recorded before the imperfect one, kept for comparison.
@@ -98,9 +99,10 @@ class PerceptionError:
     #: each perceived part's sizes and position coordinates off by up to this, either
     #: sign, uniform [m] (a depth camera's shape fit: millimetres)
     shape_m: float = 0.002
-    #: the perceived parts carry their true masses (the model before the wrist had to
-    #: weigh the payload); without it no mass is given
-    mass_known: bool = False
+    #: the perceived parts carry their masses, as an object catalogue gives them (YCB
+    #: publishes each object's); False: no mass, the wrist weighs the payload once lifted
+    #: and the centre of mass is taken at the centre of the parts' volume
+    mass_known: bool = True
     model: str = "parts"
 
     @classmethod

@@ -246,6 +246,10 @@ class WamEmulator:
         with self._lock:
             return self.sim.object_pose()
 
+    def trial_truth(self) -> dict[str, Any]:
+        with self._lock:
+            return self.sim.trial_truth()
+
     # ----------------------------------------------------------- frames
 
     def handle(self, msg: can.Message) -> list[can.Message]:

@@ -90,9 +90,9 @@ def test_eval_perceive_options_reach_the_perception_error_and_the_config():
 
     err = parse_error(parser().parse_args(["eval"]))
     assert err["shape_m"] == 0.002 and err["surface_height_m"] == [0.0, 0.005]
-    assert err["mass_known"] is False and err["model"] == "parts"
-    err = parse_error(parser().parse_args(["eval", "--perceive", "box", "--shape-error", "0.004", "--mass-known"]))
-    assert (err["model"], err["shape_m"], err["mass_known"]) == ("box", 0.004, True)
+    assert err["mass_known"] is True and err["model"] == "parts"
+    err = parse_error(parser().parse_args(["eval", "--perceive", "box", "--shape-error", "0.004", "--mass-unknown"]))
+    assert (err["model"], err["shape_m"], err["mass_known"]) == ("box", 0.004, False)
     exact = parse_error(parser().parse_args(["eval", "--perceive", "exact"]))
     assert PerceptionError.from_dict(exact) == PerceptionError.from_dict({"model": "exact"})
     assert exact["surface_height_m"] == [0.0, 0.0] and exact["mass_known"] is True

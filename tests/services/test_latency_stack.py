@@ -107,5 +107,7 @@ def test_the_pipelined_lockstep_trial_is_the_in_process_trial(slow_stack):
     assert remote["success"] == local["success"] and remote["stage"] == local["stage"], (remote, local)
     assert remote["metrics"]["attempts"] == local["metrics"]["attempts"]
     assert remote["duration_s"] == local["duration_s"]
+    assert remote["metrics"].keys() == local["metrics"].keys()
     for k in ("max_strain_delta", "final_inner", "placement_error_m", "lift_height_m", "max_wrist_force_n"):
-        assert np.array_equal(remote["metrics"][k], local["metrics"][k]), k
+        if k in local["metrics"]:  # a trial that failed early has not measured them all
+            assert np.array_equal(remote["metrics"][k], local["metrics"][k]), k

@@ -22,5 +22,7 @@ def test_a_pick_and_place_in_process_is_the_services(stack):
     local = lb.run("pick_and_place")
     assert remote["success"] == local["success"] and remote["stage"] == local["stage"], (remote, local)
     assert remote["duration_s"] == local["duration_s"]
+    assert remote["metrics"].keys() == local["metrics"].keys()
     for k in ("max_strain_delta", "final_inner", "placement_error_m", "lift_height_m", "max_wrist_force_n"):
-        assert np.array_equal(remote["metrics"][k], local["metrics"][k]), k
+        if k in local["metrics"]:  # a trial that failed early has not measured them all
+            assert np.array_equal(remote["metrics"][k], local["metrics"][k]), k

@@ -1,5 +1,5 @@
 """The perceived object model: what a perception system gives (each part's shape with
-an error, no mass, a 3D position error, the table's surface), the bounding box alone,
+an error, its catalogue mass or none, a 3D position error, the table's surface), the bounding box alone,
 the exact model of the earlier runs; the looks a trial allows; the trial's truth."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from grasp_hal.sim_driver.driver import PerceptionError, SimDriver
 from grasp_hal.sim_driver.objects import get_object
 
 
-def test_the_default_model_gives_each_part_off_by_the_shape_error_and_no_mass() -> None:
+def test_the_default_model_gives_each_part_off_by_the_shape_error_and_its_mass() -> None:
     d = make_driver(active=False, object="hammer")
     true = get_object("hammer")
     vertical = []
@@ -24,7 +24,7 @@ def test_the_default_model_gives_each_part_off_by_the_shape_error_and_no_mass() 
         parts = trial["spec"]["parts"]
         assert len(parts) == len(true.parts)
         for got, want in zip(parts, true.parts, strict=True):
-            assert "mass" not in got and "friction" not in got
+            assert got["mass"] == want.mass and "friction" not in got
             assert got["type"] == want.type
             off = np.abs(np.array(got["size"] + got["pos"]) - np.array(list(want.size) + list(want.pos)))
             assert np.all(off <= 0.002 + 1e-12) and np.any(off > 0)
@@ -50,17 +50,19 @@ def test_the_surface_is_the_table_with_its_height_error_not_the_objects_axes() -
         assert abs(dz) <= 0.005 + 1e-12
 
 
-def test_box_gives_only_the_bounding_box_and_mass_known_the_masses() -> None:
+def test_box_gives_only_the_bounding_box_and_mass_unknown_no_mass() -> None:
     d = make_driver(active=False, object="hammer")
     true = get_object("hammer")
     lo, hi = true.bounding_box()
     box = d.reset_trial("hammer", seed=2, perception_error={"model": "box", "shape_m": 0.0})
     assert len(box["spec"]["parts"]) == 1
     part = box["spec"]["parts"][0]
-    assert part["type"] == "box" and "mass" not in part
+    assert part["type"] == "box" and part["mass"] == pytest.approx(true.total_mass)
     np.testing.assert_allclose(part["size"], (hi - lo) / 2)
-    known = d.reset_trial("hammer", seed=2, perception_error={"mass_known": True})
-    assert [p["mass"] for p in known["spec"]["parts"]] == [p.mass for p in true.parts]
+    unknown = d.reset_trial("hammer", seed=2, perception_error={"mass_known": False})
+    assert all("mass" not in p for p in unknown["spec"]["parts"])
+    box = d.reset_trial("hammer", seed=2, perception_error={"model": "box", "mass_known": False})
+    assert "mass" not in box["spec"]["parts"][0]
 
 
 def test_exact_is_the_earlier_model_bit_for_bit() -> None:

@@ -185,7 +185,7 @@ def test_a_look_sees_the_table_not_the_rolled_objects_up_axis() -> None:
     up = np.zeros(9)
     mujoco.mju_quat2Mat(up, np.array(d.object_pose()[1]))
     assert math.degrees(math.acos(np.clip(up.reshape(3, 3)[:, 2] @ [0, 0, 1], -1, 1))) > 70
-    for _ in range(5):
+    for _ in range(d.max_looks):
         n = np.array(d.perceive()["surface"]["normal"])
         angle = math.degrees(math.acos(np.clip(n @ [0, 0, 1], -1, 1)))
         assert angle <= 10 + 1e-6 and np.linalg.norm(n) == pytest.approx(1.0)
