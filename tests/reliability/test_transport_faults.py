@@ -1,5 +1,5 @@
 """Delayed and dropped commands, injected at the driver's transport (the
-test-only `GRASP_HAL_FAULT_COMMAND_*` hook of services/driver_node.py).
+test-only `GRASP_HAL_FAULT_COMMAND_*` hook of services/command_faults.py).
 
 A command is computed for the state it answers; one answering a state older
 than the watchdog (5 ticks = 10 ms) is never applied. With a delay beyond the

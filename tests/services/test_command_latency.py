@@ -88,7 +88,7 @@ def test_latency_rounds_up_to_whole_periods_and_bad_settings_are_refused():
 
 def test_the_real_robots_driver_takes_no_modelled_latency():
     from grasp_hal.hal.errors import ConfigurationError
-    from grasp_hal.services.driver_node import DriverNodeConfig, resolve_latency
+    from grasp_hal.services.driver_config import DriverNodeConfig, resolve_latency
 
     class Real:  # a driver that runs no trials: hardware
         pass

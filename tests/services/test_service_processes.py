@@ -16,7 +16,7 @@ from grasp_hal.hal.driver import DRIVERS, register_driver
 from grasp_hal.hal.errors import ConfigurationError
 from grasp_hal.hal.messages import Mode
 from grasp_hal.services.client import ServiceError
-from grasp_hal.services.driver_node import DriverNodeConfig, build_driver
+from grasp_hal.services.driver_config import DriverNodeConfig, build_driver
 from grasp_hal.services.zenoh_config import free_port
 
 
