@@ -35,7 +35,7 @@ from grasp_hal.hal.errors import MessageError
 from grasp_hal.hal.messages import decode_reply, decode_state
 from grasp_hal.runtime.driver_core import CLOCKS
 from grasp_hal.services.configs import to_json
-from grasp_hal.services.controller_node import ControllerNodeConfig
+from grasp_hal.services.controller_config import ControllerNodeConfig
 from grasp_hal.services.driver_config import EXIT_DRIVER, DriverNodeConfig
 from grasp_hal.services.keys import Keys
 from grasp_hal.services.replies import (

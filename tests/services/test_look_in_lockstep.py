@@ -11,7 +11,8 @@ from types import SimpleNamespace
 import msgpack
 import pytest
 
-from grasp_hal.services.controller_node import ControllerNode, ControllerNodeConfig
+from grasp_hal.services.controller_config import ControllerNodeConfig
+from grasp_hal.services.controller_node import ControllerNode
 
 
 class _SlowSession:
