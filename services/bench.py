@@ -60,7 +60,8 @@ def run_loop(
     command_latency: float | None = None, latency_jitter: float = 0.0, controller_rate: float | None = None,
 ) -> dict[str, Any]:
     from grasp_hal.services.client import Client
-    from grasp_hal.services.supervisor import Supervisor, SupervisorConfig
+    from grasp_hal.services.supervisor import Supervisor
+    from grasp_hal.services.supervisor_config import SupervisorConfig
 
     period, timestep = sim_timing(rate)
     ep = f"tcp/127.0.0.1:{free_port()}"
@@ -169,7 +170,8 @@ def run_lockstep(object_name: str, seed: int, child_mode: str = "peer", nice: in
                  latency_jitter: float = 0.0, controller_rate: float | None = None) -> dict[str, Any]:
     """One pick-and-place on the lockstep clock through the processes."""
     from grasp_hal.services.client import Client
-    from grasp_hal.services.supervisor import Supervisor, SupervisorConfig
+    from grasp_hal.services.supervisor import Supervisor
+    from grasp_hal.services.supervisor_config import SupervisorConfig
 
     ep = f"tcp/127.0.0.1:{free_port()}"
     cfg = SupervisorConfig(listen=(ep,), clock="lockstep", child_mode=child_mode, log_level="WARNING",

@@ -57,7 +57,8 @@ def _stop_on_signals() -> threading.Event:
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    from grasp_hal.services.supervisor import SupervisorConfig, main
+    from grasp_hal.services.supervisor import main
+    from grasp_hal.services.supervisor_config import SupervisorConfig
 
     driver_config = (
         load_json_arg(args.driver_config, "--driver-config") if args.driver_config else {}

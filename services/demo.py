@@ -8,8 +8,10 @@ import sys
 import time
 from typing import Any
 
+from grasp_hal.services.child_processes import StartError
 from grasp_hal.services.client import Client, ServiceError
-from grasp_hal.services.supervisor import StartError, Supervisor, SupervisorConfig
+from grasp_hal.services.supervisor import Supervisor
+from grasp_hal.services.supervisor_config import SupervisorConfig
 from grasp_hal.services.zenoh_config import free_port
 
 

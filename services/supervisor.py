@@ -20,12 +20,9 @@ import json
 import logging
 import os
 import queue
-import signal
-import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
 import msgpack
@@ -33,10 +30,8 @@ import zenoh
 
 from grasp_hal.hal.errors import MessageError
 from grasp_hal.hal.messages import decode_reply, decode_state
-from grasp_hal.runtime.driver_core import CLOCKS
+from grasp_hal.services.child_processes import CHILDREN, Child, ChildProcesses, StartError
 from grasp_hal.services.configs import to_json
-from grasp_hal.services.controller_config import ControllerNodeConfig
-from grasp_hal.services.driver_config import EXIT_DRIVER, DriverNodeConfig
 from grasp_hal.services.keys import Keys
 from grasp_hal.services.replies import (
     RequestError,
@@ -49,171 +44,13 @@ from grasp_hal.services.replies import (
     payload_of,
     serve,
 )
-from grasp_hal.services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, local_endpoints, open_session
+from grasp_hal.services.supervisor_config import SupervisorConfig
+from grasp_hal.services.zenoh_config import open_session
 
 log = logging.getLogger("grasp.supervisor")
 
-CHILDREN = ("driver", "controller")
 
-
-class StartError(RuntimeError):
-    """A child did not come up; `exit_code` is what the supervisor should exit with."""
-
-    def __init__(self, message: str, exit_code: int = 1) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code
-
-
-@dataclass(frozen=True)
-class SupervisorConfig:
-    """Config of the supervisor (and, through it, of its children).
-
-    Attributes:
-        robot: robot id.
-        driver: HAL driver name; driver_config: its keyword config.
-        clock: ``realtime`` or ``lockstep``.
-        listen: the router's endpoints (the launch endpoint).
-        connect: further endpoints the router connects to (other routers).
-        zenoh_config_file: JSON5 Zenoh config for every process (TLS, auth).
-        child_config_files: per-child JSON5 Zenoh configs ("driver", "controller"),
-            e.g. each with its own user/password behind a router with an ACL
-            (`zenoh_config_file` is then the router's).
-        child_mode: ``peer`` (direct driver-controller link) or ``client`` (all via the router).
-        child_listen: what each peer child listens on.
-        primitives: registry of the controller (``module:ATTRIBUTE``).
-        watchdog_ms, controller_rate, lockstep_wait_s, lockstep_resend_s, force_limit_n,
-            command_latency, latency_jitter: passed to the driver (`DriverNodeConfig`).
-        start_timeout_s: time for each child to come up [s].
-        max_restarts: controller restarts allowed within `restart_window_s`.
-        stop_timeout_s: time a child gets to exit after SIGTERM before SIGKILL [s].
-        hung_s: a child whose token is gone this long while its process lives is killed [s].
-        log_level: of the children.
-        nice: priority change of the children (e.g. -10 on a loaded machine; needs root).
-    """
-
-    robot: str = "wam0"
-    driver: str = "sim"
-    driver_config: dict[str, Any] = field(default_factory=dict)
-    clock: str = "realtime"
-    listen: tuple[str, ...] = (DEFAULT_ENDPOINT,)
-    connect: tuple[str, ...] = ()
-    zenoh_config_file: str | None = None
-    child_config_files: dict[str, str] = field(default_factory=dict)
-    child_mode: str = "peer"
-    child_listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
-    primitives: str = "grasp_hal.control.primitives:PRIMITIVES"
-    watchdog_ms: float | None = None
-    controller_rate: float | None = None
-    lockstep_wait_s: float = 2.0
-    lockstep_resend_s: float = 0.05
-    command_latency: float | None = None
-    latency_jitter: float = 0.0
-    force_limit_n: float = 80.0
-    start_timeout_s: float = 30.0
-    max_restarts: int = 5
-    restart_window_s: float = 60.0
-    stop_timeout_s: float = 5.0
-    hung_s: float = 3.0
-    log_level: str = "INFO"
-    nice: int = 0
-
-    def __post_init__(self) -> None:
-        Keys(self.robot)
-        if self.clock not in CLOCKS:
-            raise ValueError(f"clock: {self.clock!r} is not one of {list(CLOCKS)}")
-        if self.child_mode not in ("peer", "client"):
-            raise ValueError(f"child_mode: {self.child_mode!r} is not 'peer' or 'client'")
-        if not self.listen:
-            raise ValueError("listen: the supervisor needs an endpoint to listen on")
-        ZenohConfig(
-            mode="router",
-            listen=self.listen,
-            connect=self.connect,
-            config_file=self.zenoh_config_file,
-        )
-
-    def zenoh(self) -> ZenohConfig:
-        return ZenohConfig(
-            mode="router",
-            listen=self.listen,
-            connect=self.connect,
-            config_file=self.zenoh_config_file,
-        )
-
-    def child_zenoh(self, name: str = "") -> ZenohConfig:
-        listen = self.child_listen if self.child_mode == "peer" else ()
-        return ZenohConfig(
-            mode=self.child_mode,
-            listen=listen,
-            connect=local_endpoints(self.listen),
-            config_file=self.child_config_files.get(name, self.zenoh_config_file),
-        )
-
-    def driver_node(self) -> DriverNodeConfig:
-        return DriverNodeConfig(
-            robot=self.robot,
-            driver=self.driver,
-            driver_config=self.driver_config,
-            clock=self.clock,
-            watchdog_ms=self.watchdog_ms,
-            controller_rate=self.controller_rate,
-            lockstep_wait_s=self.lockstep_wait_s,
-            lockstep_resend_s=self.lockstep_resend_s,
-            command_latency=self.command_latency,
-            latency_jitter=self.latency_jitter,
-            force_limit_n=self.force_limit_n,
-            supervised=True,
-            nice=self.nice,
-            zenoh=self.child_zenoh("driver"),
-        )
-
-    def controller_node(self) -> ControllerNodeConfig:
-        dt = float(self.driver_config.get("control_period", 0.002))
-        return ControllerNodeConfig(
-            robot=self.robot,
-            primitives=self.primitives,
-            dt=dt,
-            # lockstep ticks as fast as the machine allows, and no faster: on a loaded
-            # machine a tick can take long; a dead driver is still seen at once through
-            # its liveliness token
-            driver_lost_ms=100.0 if self.clock == "realtime" else 2000.0,
-            supervised=True,
-            nice=self.nice,
-            clock=self.clock,
-            zenoh=self.child_zenoh("controller"),
-        )
-
-
-@dataclass
-class Child:
-    name: str
-    argv: list[str]
-    proc: subprocess.Popen[bytes] | None = None
-    started: float = 0.0
-    restarts: int = 0
-    restart_times: list[float] = field(default_factory=list)
-    exit_code: int | None = None
-    alive: bool = False  # liveliness token present
-    token_lost_at: float | None = None
-    gave_up: bool = False
-
-    @property
-    def running(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
-
-    def info(self) -> dict[str, Any]:
-        return {
-            "pid": self.proc.pid if self.proc else None,
-            "running": self.running,
-            "alive": self.alive,
-            "exit_code": self.exit_code,
-            "restarts": self.restarts,
-            "uptime_s": round(time.monotonic() - self.started, 3) if self.running else None,
-            "gave_up": self.gave_up,
-        }
-
-
-class Supervisor:
+class Supervisor(ChildProcesses):
     """Start with `start()`, stop with `stop()`; `wait()` until a stop is asked."""
 
     def __init__(self, config: SupervisorConfig, abort: threading.Event | None = None) -> None:
@@ -237,8 +74,6 @@ class Supervisor:
         self._monitor: threading.Thread | None = None
         self._decl: list[Any] = []
 
-    def _argv(self, module: str, config_json: str) -> list[str]:
-        return [sys.executable, "-m", module, "--json", config_json, "--log", self.config.log_level]
 
     # ------------------------------------------------------------ lifecycle
 
@@ -263,34 +98,6 @@ class Supervisor:
         self._wait_loop_closed()
         self._monitor = threading.Thread(target=self._watch, name="supervisor-watch", daemon=True)
         self._monitor.start()
-
-    def _spawn(self, child: Child) -> None:
-        # the children import grasp_hal as this process does (installed, or the
-        # checkout on PYTHONPATH, which they inherit)
-        child.proc = subprocess.Popen(child.argv, start_new_session=True)
-        child.started = time.monotonic()
-        child.exit_code = None
-        child.token_lost_at = None
-        log.info("%s started (pid %d)", child.name, child.proc.pid)
-
-    def _wait_up(self, child: Child) -> None:
-        deadline = time.monotonic() + self.config.start_timeout_s
-        while not child.alive:
-            assert child.proc is not None
-            code = child.proc.poll()
-            if code is not None:
-                child.exit_code = code
-                raise StartError(
-                    f"{child.name} exited with code {code} while starting",
-                    EXIT_DRIVER if code == EXIT_DRIVER else 1,
-                )
-            if self.abort.is_set():
-                raise StartError("stopped while starting", 0)
-            if time.monotonic() > deadline or self.stopping.is_set():
-                raise StartError(
-                    f"{child.name} did not come up within {self.config.start_timeout_s:g} s"
-                )
-            time.sleep(0.02)
 
     def _wait_loop_closed(self) -> None:
         """Ready only once the driver receives the controller's commands: the peers
@@ -329,25 +136,6 @@ class Supervisor:
             self._decl.clear()
             self.session.close()
 
-    def _terminate(self, child: Child) -> None:
-        p = child.proc
-        if p is None:
-            return
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(self.config.stop_timeout_s)
-            except subprocess.TimeoutExpired:
-                log.error(
-                    "%s did not stop within %.0f s: killing it",
-                    child.name,
-                    self.config.stop_timeout_s,
-                )
-                p.kill()
-                p.wait(5.0)
-        child.exit_code = p.returncode
-        log.info("%s stopped (exit %s)", child.name, p.returncode)
-
     # ------------------------------------------------------------- watching
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
@@ -378,55 +166,6 @@ class Supervisor:
                     self._hold_driver("controller lost")
             for child in self.children.values():
                 self._check(child)
-
-    def _check(self, child: Child) -> None:
-        p = child.proc
-        if p is None or child.gave_up or self.stopping.is_set():
-            return
-        code = p.poll()
-        if code is None:
-            if (
-                child.token_lost_at is not None
-                and time.monotonic() - child.token_lost_at > self.config.hung_s
-            ):
-                log.error(
-                    "%s lost its token %.1f s ago but runs: killing it",
-                    child.name,
-                    self.config.hung_s,
-                )
-                p.kill()
-            return
-        if child.exit_code is None:
-            child.exit_code = code
-            log.error("%s exited with code %s", child.name, code)
-        if child.name == "controller":
-            self._hold_driver("controller exited")
-            self._restart(child)
-        elif child.name == "driver":
-            if code == EXIT_DRIVER:  # could not configure (no bus): restarting would not help
-                child.gave_up = True
-                log.error("driver cannot configure its hardware: not restarting it")
-            else:  # a fresh driver comes up IDLE: nothing moves until a re-arm
-                self._restart(child)
-
-    def _restart(self, child: Child) -> None:
-        now = time.monotonic()
-        child.restart_times = [
-            t for t in child.restart_times if now - t < self.config.restart_window_s
-        ]
-        if len(child.restart_times) >= self.config.max_restarts:
-            child.gave_up = True
-            log.error(
-                "%s: %d restarts within %.0f s: giving up",
-                child.name,
-                len(child.restart_times),
-                self.config.restart_window_s,
-            )
-            return
-        child.restart_times.append(now)
-        child.restarts += 1
-        child.alive = False
-        self._spawn(child)
 
     def _token_present(self, name: str) -> bool:
         assert self.session is not None

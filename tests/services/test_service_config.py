@@ -9,7 +9,7 @@ import pytest
 from grasp_hal.services.configs import ConfigError, from_dict, to_dict
 from grasp_hal.services.driver_config import DriverNodeConfig
 from grasp_hal.services.keys import KeyExprError, Keys
-from grasp_hal.services.supervisor import SupervisorConfig
+from grasp_hal.services.supervisor_config import SupervisorConfig
 from grasp_hal.services.zenoh_config import ZenohConfig, ZenohConfigError, local_endpoints
 
 
