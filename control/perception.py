@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from grasp_hal.robot_model.rotations import normalized_quat_to_mat
+
 
 def _vec(v: Any, n: int, name: str) -> np.ndarray:
     if not isinstance(v, (list, tuple)) or len(v) != n:
@@ -22,15 +24,6 @@ def _vec(v: Any, n: int, name: str) -> np.ndarray:
             raise ValueError(f"{name}[{i}]: expected a finite number, got {x!r}")
         out.append(float(x))
     return np.array(out)
-
-
-def quat_to_mat(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def parse_perception(msg: dict[str, Any]) -> dict[str, Any]:
@@ -50,7 +43,7 @@ def parse_perception(msg: dict[str, Any]) -> dict[str, Any]:
     quat = quat / np.linalg.norm(quat)
     surface = msg.get("surface")
     if surface is None:
-        normal = quat_to_mat(quat)[:, 2]
+        normal = normalized_quat_to_mat(quat)[:, 2]
         point = pos.copy()
     else:
         if not isinstance(surface, dict):
@@ -60,7 +53,7 @@ def parse_perception(msg: dict[str, Any]) -> dict[str, Any]:
         if np.linalg.norm(normal) < 1e-6:
             raise ValueError("surface.normal: must not be zero")
         normal = normal / np.linalg.norm(normal)
-    out = {"pos": pos, "quat": quat, "rot": quat_to_mat(quat),
+    out = {"pos": pos, "quat": quat, "rot": normalized_quat_to_mat(quat),
            "surface_point": point, "surface_normal": normal}
     spec = msg.get("spec")
     out["extent"] = _extent(spec)

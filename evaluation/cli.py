@@ -119,7 +119,8 @@ def parse_error(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def objects_of(args: argparse.Namespace) -> list[tuple[str, Any]]:
-    from grasp_hal.sim_driver.objects import get_object, load_object_file
+    from grasp_hal.sim_driver.object_files import load_object_file
+    from grasp_hal.sim_driver.objects import get_object
 
     out: list[tuple[str, Any]] = []
     for name in args.object or ([] if args.object_file else LIBRARY_DEFAULT):

@@ -35,7 +35,7 @@ import math
 from dataclasses import dataclass
 
 from grasp_hal.hal.hand import BH280_GEOMETRY, BH280_RANGES, HandGeometry
-from grasp_hal.sim_driver.objects import ObjectSpec
+from grasp_hal.sim_driver.object_spec import ObjectSpec
 
 #: The controller's cup/tripod rule (preshape.choose_preshape): elongated above this ratio.
 ELONGATED_RATIO = 1.8

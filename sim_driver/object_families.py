@@ -60,7 +60,7 @@ from typing import Any
 import numpy as np
 
 from grasp_hal.sim_driver.hand_fit import fit_problems
-from grasp_hal.sim_driver.objects import ObjectSpec, PartSpec
+from grasp_hal.sim_driver.object_spec import ObjectSpec, PartSpec
 
 #: Effective densities [kg/m^3] (module docstring).
 MATERIALS: dict[str, tuple[float, float]] = {

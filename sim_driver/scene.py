@@ -11,7 +11,8 @@ import numpy as np
 
 from grasp_hal.robot_model.description import BASE_HEIGHT, WAM7_BH280, RobotDescription
 from grasp_hal.robot_model.mjcf import OPTION, WORLD_CONAFFINITY, WORLD_CONTYPE, robot_parts
-from grasp_hal.sim_driver.objects import ObjectSpec
+from grasp_hal.sim_driver.object_mjcf import mjcf_body
+from grasp_hal.sim_driver.object_spec import ObjectSpec
 
 OBJECT_BODY = "object"
 TABLE_GEOM = "table"
@@ -124,7 +125,7 @@ def scene_mjcf(
     tq = _mat_to_quat(rot)
     centre = np.array(table.center) - rot[:, 2] * table.thickness / 2
     f = lambda *v: " ".join(f"{x:.9g}" for x in v)  # noqa: E731
-    obj_xml = obj.mjcf_body(OBJECT_BODY, (0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0)) if obj else ""
+    obj_xml = mjcf_body(obj, OBJECT_BODY, (0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0)) if obj else ""
     # relpose given (identity) so that the compiler does not bind it to qpos0: it is set on attach
     weld_xml = (f'<weld name="{PAYLOAD_WELD}" body1="hand/base" body2="{OBJECT_BODY}" '
                 'relpose="0 0 0 1 0 0 0" active="false"/>') if obj else ""

@@ -9,8 +9,8 @@ import numpy as np
 from grasp_hal.control import _fast
 from grasp_hal.control.goals import Action, Context, Outcome
 from grasp_hal.control.params import param, parse
-from grasp_hal.control.perception import quat_to_mat
 from grasp_hal.control.primitives.common import Prim, all_settled, finger_cmd, move_to_pose
+from grasp_hal.robot_model.rotations import normalized_quat_to_mat
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,7 @@ def move(ctx: Context, raw: dict) -> Prim:
 
         raise ParamError(f"params.pos: {list(p.pos)} is out of the arm's reach (1.1 m from the shoulder)")
     state = yield Action()
-    ok = yield from move_to_pose(ctx, np.array(p.pos), quat_to_mat(q), speed=p.speed,
+    ok = yield from move_to_pose(ctx, np.array(p.pos), normalized_quat_to_mat(q), speed=p.speed,
                                  timeout_s=p.timeout_s, first=state)
     err = float(_fast.norm(ctx.robot.palm_pose().pos - np.array(p.pos)))
     return Outcome(ok, "move", "" if ok else "did not reach the pose in time", {"position_error_m": err})

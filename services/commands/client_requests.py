@@ -54,7 +54,7 @@ def cmd_reset(args: argparse.Namespace) -> int:
 def _object_from_file(path: str, name: str | None) -> dict[str, Any]:
     """The spec of one object of an object file ({"objects": [...]}, JSON or TOML);
     `name` picks one when the file holds several."""
-    from grasp_hal.sim_driver.objects import load_object_file
+    from grasp_hal.sim_driver.object_files import load_object_file
 
     try:
         specs = load_object_file(path)

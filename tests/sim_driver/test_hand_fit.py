@@ -8,7 +8,8 @@ import pytest
 
 from grasp_hal.control.primitives.preshape import fingertip_offset
 from grasp_hal.sim_driver.hand_fit import BH280_LIMITS, depth_at_radius, fingertip, fit_problems, footprint
-from grasp_hal.sim_driver.objects import ObjectSpec, PartSpec, library
+from grasp_hal.sim_driver.object_spec import ObjectSpec, PartSpec
+from grasp_hal.sim_driver.objects import library
 
 
 def _box(hx: float, hy: float, hz: float, mass: float = 0.2) -> ObjectSpec:

@@ -13,7 +13,8 @@ from _sim_helpers import make_driver, quat_angle_deg
 import grasp_hal.sim_driver.driver as driver_module
 from grasp_hal.sim_driver.hand_fit import fit_problems
 from grasp_hal.sim_driver.object_families import FAMILIES, MATERIALS, Generated, generate, volume
-from grasp_hal.sim_driver.objects import ObjectSpec, PartSpec
+from grasp_hal.sim_driver.object_mjcf import mjcf_body
+from grasp_hal.sim_driver.object_spec import ObjectSpec, PartSpec
 from grasp_hal.sim_driver.scene import scene_mjcf
 
 N = 8 * len(FAMILIES)  # 56: eight of each family
@@ -143,7 +144,7 @@ def test_bad_arguments_name_the_field_and_the_range() -> None:
 
 def _settle(spec: ObjectSpec, seconds: float = 1.0) -> tuple[float, float, float]:
     """(shift [m], turn [deg], speed) of ``spec`` set on a plane at its lowest point."""
-    body = spec.mjcf_body("o", (0, 0, -spec.lowest_point_z()), (1, 0, 0, 0))
+    body = mjcf_body(spec, "o", (0, 0, -spec.lowest_point_z()), (1, 0, 0, 0))
     xml = ('<mujoco><option timestep="0.001" integrator="implicitfast" cone="elliptic" impratio="10"/>'
            '<worldbody><geom name="floor" type="plane" size="1 1 0.1" condim="6" friction="1 0.02 0.0005"/>'
            f"{body}</worldbody></mujoco>")

@@ -12,20 +12,12 @@ import mujoco
 import numpy as np
 import pytest
 
+from grasp_hal.robot_model.rotations import euler_deg_to_quat, quat_to_mat
 from grasp_hal.sim_driver.hand_fit import fit_problems
-from grasp_hal.sim_driver.objects import (
-    DEFAULT_FRICTION,
-    LIBRARY_PATH,
-    ObjectSpec,
-    ObjectSpecError,
-    PartSpec,
-    euler_deg_to_quat,
-    get_object,
-    library,
-    load_object_file,
-    parse_objects,
-    quat_to_mat,
-)
+from grasp_hal.sim_driver.object_files import load_object_file, parse_objects
+from grasp_hal.sim_driver.object_mjcf import mjcf_body
+from grasp_hal.sim_driver.object_spec import DEFAULT_FRICTION, ObjectSpec, ObjectSpecError, PartSpec
+from grasp_hal.sim_driver.objects import LIBRARY_PATH, get_object, library
 
 PAPER_NAMES = {"pen", "marker", "screwdriver", "hammer", "maglite", "cellphone", "pipe"}
 
@@ -461,7 +453,7 @@ ALL_SPECS = sorted(library().items()) + [(s.name, s) for s in parse_objects(PEN_
 def test_mjcf_compiles_with_the_right_mass_and_poses(name: str, spec: ObjectSpec) -> None:
     pos = (0.1, -0.2, 0.3)
     quat = tuple(_random_quats(1, seed=1)[-1])
-    model = mujoco.MjModel.from_xml_string(_scene(spec.mjcf_body(f"obj/{name}", pos, quat)))
+    model = mujoco.MjModel.from_xml_string(_scene(mjcf_body(spec, f"obj/{name}", pos, quat)))
     body = model.body(f"obj/{name}")
     assert body.mass[0] == pytest.approx(spec.total_mass, abs=1e-9)
     assert model.njnt == 1 and model.joint(f"obj/{name}/free").type[0] == mujoco.mjtJoint.mjJNT_FREE
@@ -484,7 +476,7 @@ def test_mjcf_compiles_with_the_right_mass_and_poses(name: str, spec: ObjectSpec
 
 def test_mjcf_ignores_compiler_angle_and_eulerseq() -> None:
     spec = library()["hammer"]
-    xml = spec.mjcf_body("h", (0, 0, 0), euler_deg_to_quat((10, 20, 30)))
+    xml = mjcf_body(spec, "h", (0, 0, 0), euler_deg_to_quat((10, 20, 30)))
     ref = mujoco.MjModel.from_xml_string(_scene(xml))
     other = mujoco.MjModel.from_xml_string(
         _scene(xml, compiler='<compiler angle="degree" eulerseq="ZYX"/>')
@@ -495,8 +487,8 @@ def test_mjcf_ignores_compiler_angle_and_eulerseq() -> None:
 
 def test_mjcf_two_copies_have_unique_names() -> None:
     pen = library()["pen"]
-    xml = pen.mjcf_body("pen_a", (0, 0, 0.1), (1, 0, 0, 0)) + pen.mjcf_body(
-        "pen_b", (0.1, 0, 0.1), (1, 0, 0, 0)
+    xml = mjcf_body(pen, "pen_a", (0, 0, 0.1), (1, 0, 0, 0)) + mjcf_body(
+        pen, "pen_b", (0.1, 0, 0.1), (1, 0, 0, 0)
     )
     model = mujoco.MjModel.from_xml_string(_scene(xml))
     assert model.nbody == 3 and model.ngeom == 2
@@ -504,16 +496,16 @@ def test_mjcf_two_copies_have_unique_names() -> None:
 
 def test_mjcf_defaults_and_bad_arguments() -> None:
     part = PartSpec(type="cylinder", size=(0.01, 0.05), mass=0.1)
-    xml = ObjectSpec(name="c", parts=(part,)).mjcf_body("c")
+    xml = mjcf_body(ObjectSpec(name="c", parts=(part,)), "c")
     assert 'friction="1.0 0.02 0.0005"' in xml and 'condim="6"' in xml
     assert "quat=" not in xml.split("\n")[2]  # no rotation written for zero Euler angles
     spec = library()["pen"]
     with pytest.raises(ValueError, match="prefix must match"):
-        spec.mjcf_body('pen"/><bad', (0, 0, 0), (1, 0, 0, 0))
+        mjcf_body(spec, 'pen"/><bad', (0, 0, 0), (1, 0, 0, 0))
     with pytest.raises(ValueError, match="pos must be 3 finite numbers"):
-        spec.mjcf_body("pen", (0, 0), (1, 0, 0, 0))
+        mjcf_body(spec, "pen", (0, 0), (1, 0, 0, 0))
     with pytest.raises(ValueError, match="quat must have a non-zero norm"):
-        spec.mjcf_body("pen", (0, 0, 0), (0, 0, 0, 0))
+        mjcf_body(spec, "pen", (0, 0, 0), (0, 0, 0, 0))
     with pytest.raises(ValueError, match="quat must be 4 finite numbers"):
         spec.lowest_point_z((1, 0, 0, math.nan))
 
@@ -578,7 +570,7 @@ def test_lowest_point_matches_mujoco_plane_distance(name: str, spec: ObjectSpec)
     gap = 0.02
     for quat in _random_quats(6, seed=100 + len(name)):
         pos = (0.05, -0.03, gap - spec.lowest_point_z(quat))
-        model = mujoco.MjModel.from_xml_string(_scene(spec.mjcf_body("o", pos, quat), floor=True))
+        model = mujoco.MjModel.from_xml_string(_scene(mjcf_body(spec, "o", pos, quat), floor=True))
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         floor = model.geom("floor").id
@@ -608,7 +600,7 @@ def test_library_object_rests_where_placed(name: str) -> None:
     marker and the Maglite, whose heads are wider, must have their axes tilted in the file.
     """
     spec = library()[name]
-    body = spec.mjcf_body(name, (0, 0, -spec.lowest_point_z()), (1, 0, 0, 0))
+    body = mjcf_body(spec, name, (0, 0, -spec.lowest_point_z()), (1, 0, 0, 0))
     xml = (
         '<mujoco><compiler angle="radian"/>'
         '<option timestep="0.001" integrator="implicitfast" cone="elliptic" impratio="10"/>'

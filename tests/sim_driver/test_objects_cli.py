@@ -12,7 +12,7 @@ import pytest
 from grasp_hal.cli import main
 from grasp_hal.evaluation.cli import objects_of
 from grasp_hal.sim_driver.object_families import generate
-from grasp_hal.sim_driver.objects import load_object_file
+from grasp_hal.sim_driver.object_files import load_object_file
 
 
 def test_generate_writes_an_object_file_the_evaluation_loads(
