@@ -35,7 +35,7 @@ class Action:
             the computed torque as J^T load; None = none.
         perceive: ask the perception source to look again, at this tick's state; the
             fresh scene replaces the goal's `Context.perception` between two ticks if it
-            comes while `Context.look_open` (common.look_again), and is dropped otherwise.
+            comes while `Context.look_open` (primitives.perceiving.look_again), and is dropped otherwise.
     """
 
     xdot: np.ndarray | None = None
@@ -105,4 +105,7 @@ class Context:
                 col.append(v.tolist() if isinstance(v, np.ndarray) else v)
 
 
-PrimitiveFn = Callable[[Context, dict[str, Any]], Generator[Action, StateMsg, Outcome]]
+#: A primitive's generator: it yields actions, receives each state, returns its outcome.
+Prim = Generator[Action, StateMsg, Outcome]
+
+PrimitiveFn = Callable[[Context, dict[str, Any]], Prim]

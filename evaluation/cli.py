@@ -159,7 +159,7 @@ def main(args: argparse.Namespace) -> int:
     params = None
     if args.params:
         from grasp_hal.control.params import ParamError
-        from grasp_hal.control.primitives.sequence import stage_params
+        from grasp_hal.control.primitives.pick_place import stage_params
         from grasp_hal.services.configs import load_json_arg
 
         try:  # refused here, with the field named, not at every trial

@@ -192,7 +192,7 @@ def place_target(spec: TrialSpec, start: np.ndarray, liftoff_offset: list[float]
     clear (the sim's truth, `liftoff_offset`)."""
     if spec.baseline or not spec.params:
         return np.asarray(start[:2], float) + np.array(DEFAULT_OFFSET[:2])
-    from grasp_hal.control.primitives.sequence import stage_params
+    from grasp_hal.control.primitives.pick_place import stage_params
 
     tp = stage_params(spec.params)[1]["transport"]
     dest = np.array(tp.destination, float)

@@ -17,19 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.goals import Action, Context, Outcome, Prim
 from grasp_hal.control.params import param, parse
 from grasp_hal.control.perception import cross_section
-from grasp_hal.control.primitives.common import (
-    Prim,
-    all_settled,
-    finger_cmd,
-    measure_free_force,
-    move_to_pose,
-    strain_spanned,
-)
+from grasp_hal.control.primitives.fingers import all_settled, finger_cmd
+from grasp_hal.control.primitives.palm_motion import measure_free_force, move_to_pose
+from grasp_hal.control.primitives.perceiving import need_perception
 from grasp_hal.control.primitives.preshape import Preshape, choose_preshape, fingertip_offset, launch_pose
-from grasp_hal.control.primitives.sequence import _need_perception
+from grasp_hal.control.primitives.sensing import strain_spanned
 from grasp_hal.control.primitives.transport import LiftParams, lifting
 
 
@@ -74,7 +69,7 @@ def _section(per: dict) -> tuple[float, float]:
 
 def baseline_pick_and_place(ctx: Context, raw: dict) -> Prim:
     p = parse(BaselineParams, raw)
-    _need_perception(ctx)
+    need_perception(ctx)
     # the baseline closes by position and watches no gauge; its fingers' strain is
     # measured all the same (from where they were at the start, in free air), so its
     # column's `max_strain` and strain-limit breaches compare with ours

@@ -16,20 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_hal.control import _fast
-from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.goals import Action, Context, Outcome, Prim
 from grasp_hal.control.params import param, parse
-from grasp_hal.control.primitives.common import (
-    ForceFilter,
-    Prim,
-    SensorFault,
-    StrainGovernor,
-    StrainWatch,
-    finger_cmd,
-    governed,
-    halted,
-    states_in,
-    station_keep,
-)
+from grasp_hal.control.primitives.fingers import finger_cmd
+from grasp_hal.control.primitives.palm_motion import station_keep
+from grasp_hal.control.primitives.sensing import ForceFilter, SensorFault, StrainWatch, states_in
+from grasp_hal.control.primitives.strain_governor import StrainGovernor, governed, halted
 from grasp_hal.hal.hand import FingerStatus
 
 
@@ -54,7 +46,7 @@ class GraspParams:
     envelop_torque: float = param(1.8, 0.1, 1.8, "finger torque while enveloping [N m]")
     envelop_pair_scale: float = param(1.0, 0.2, 1.0, "F1's and F2's envelop torque relative to F3's (with pair_torque_scale on top where it applies); 1/(2 cos spread) balances the pair's push along F3's axis against F3's")
     strain_limit: float = param(1500.0, 50.0, 2000.0, "abort above this strain change [counts]")
-    strain_soft: float = param(1200.0, 0.0, 2000.0, "strain governor (common.StrainGovernor): above this strain change on any finger every finger's torque limit is lowered, from the grasp through the transport, so a squeeze ends under strain_limit instead of at it [counts]; 0 = off")
+    strain_soft: float = param(1200.0, 0.0, 2000.0, "strain governor (strain_governor.StrainGovernor): above this strain change on any finger every finger's torque limit is lowered, from the grasp through the transport, so a squeeze ends under strain_limit instead of at it [counts]; 0 = off")
     governor_rate: float = param(40.0, 0.5, 250.0, "above strain_soft the torque limits fall as exp(-governor_rate t) (8 % per 2 ms tick), fast enough for a squeeze on the 57 mm fingertip's lever to end under strain_limit; below strain_soft - 100 they come back by governor_rate / 4 per second [1/s]")
     governor_floor: float = param(0.3, 0.05, 1.0, "the governor lowers the torque limits to no less than this fraction")
     force_limit: float = param(40.0, 1.0, 80.0, "abort above this tared wrist force [N]")

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_hal.control import _fast
-from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.goals import Action, Context, Outcome, Prim
 from grasp_hal.control.params import param, parse
-from grasp_hal.control.primitives.common import ForceFilter, Prim, SensorFault, StrainWatch, states_in
+from grasp_hal.control.primitives.sensing import ForceFilter, SensorFault, StrainWatch, states_in
 
 CP_NAMES = {(): "none", (0,): "CP100", (1,): "CP010", (2,): "CP001",
             (0, 1): "CP110", (0, 2): "CP101", (1, 2): "CP011", (0, 1, 2): "CP111"}

@@ -113,7 +113,7 @@ THIN_ATTRACT = 6.0
 #: the hold's squeeze_advance for a thin or a light object [rad] (LiftParams' is
 #: 0.25): a pen pinched between flat end faces is squeezed out when the fingers
 #: are driven on past the pinch (the end face tilts up); a light object
-#: (sequence._object_choice) is held by the pinch alone and pushed about by a squeeze
+#: (pick_place._object_choice) is held by the pinch alone and pushed about by a squeeze
 THIN_SQUEEZE = 0.03
 
 
@@ -126,7 +126,7 @@ def flat_distal_inner(geom: HandGeometry = BH280_GEOMETRY, coupling: float = BH2
 def thin_object(perception: dict | None, height: float = THIN_HEIGHT) -> bool:
     """An object lower than the fingertip's end face (a cellphone, a pen): the
     fingertips meet it with their end faces, low on the table, and ride up over
-    it unless pressed down. Its grasp (sequence._object_choice) closes only until
+    it unless pressed down. Its grasp (pick_place._object_choice) closes only until
     the distal links lie flat (flat_distal_inner), keeps each finger pushing
     after contact and presses the fingertips onto the surface harder
     (THIN_ATTRACT); the lift and the transport hold it where it was pinched

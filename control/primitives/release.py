@@ -23,11 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_hal.control import _fast
-from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.goals import Action, Context, Outcome, Prim
 from grasp_hal.control.params import param, parse
-from grasp_hal.control.primitives.common import ForceFilter, Prim, SensorFault, finger_cmd, move_to_pose, station_keep
+from grasp_hal.control.primitives.fingers import finger_cmd
 from grasp_hal.control.primitives.grasping import _tip_depth
 from grasp_hal.control.primitives.landing import _surface_normal
+from grasp_hal.control.primitives.palm_motion import move_to_pose, station_keep
+from grasp_hal.control.primitives.sensing import ForceFilter, SensorFault
 from grasp_hal.hal.hand import FingerStatus
 
 

@@ -8,19 +8,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_hal.control import _fast
-from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.goals import Action, Context, Outcome, Prim
 from grasp_hal.control.params import param, parse
-from grasp_hal.control.primitives.common import (
-    ForceFilter,
-    PayloadSupport,
-    Prim,
-    finger_cmd,
-    held_where_stalled,
-    hold_for,
-    move_to_pose,
-    states_in,
-)
+from grasp_hal.control.primitives.fingers import finger_cmd, held_where_stalled
 from grasp_hal.control.primitives.landing import _surface_normal
+from grasp_hal.control.primitives.palm_motion import hold_for, move_to_pose
+from grasp_hal.control.primitives.sensing import ForceFilter, PayloadSupport, states_in
 
 G = 9.81
 
@@ -49,7 +42,7 @@ class TransportParams:
     squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag")
     accel: float = param(0.3, 0.0, 10.0, "ramp the transport's speed up at this rate [m/s^2] (0 = at once; see LiftParams.accel)")
-    restart_stalled: bool = param(False, doc="send the hold's goals again to a finger that stalled on the object since the lift (True: the puck starts a new move and pushes on, up to squeeze_advance past the grasp; False: it holds where it stalled, common.held_where_stalled). Off by default, since a restarted finger builds its servo lead into a heavy object until its clutch breaks away past the strain limit; a thin or light object's pick and place sets it (sequence._object_choice): its hold goes only THIN_SQUEEZE past the grasp, and an enveloped flat object slides out without that push")
+    restart_stalled: bool = param(False, doc="send the hold's goals again to a finger that stalled on the object since the lift (True: the puck starts a new move and pushes on, up to squeeze_advance past the grasp; False: it holds where it stalled, fingers.held_where_stalled). Off by default, since a restarted finger builds its servo lead into a heavy object until its clutch breaks away past the strain limit; a thin or light object's pick and place sets it (pick_place._object_choice): its hold goes only THIN_SQUEEZE past the grasp, and an enveloped flat object slides out without that push")
 
 
 def squeeze(state, torque: float, advance: float = 0.25, grasp_motor: np.ndarray | None = None,  # noqa: ANN001, ANN201

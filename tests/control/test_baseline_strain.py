@@ -1,5 +1,5 @@
 """The geometric baseline watches no gauge, but its fingers' strain is measured all
-the same (`common.strain_spanned`), so its column's max strain and strain-limit
+the same (`sensing.strain_spanned`), so its column's max strain and strain-limit
 breaches in an evaluation compare with ours."""
 
 from types import SimpleNamespace
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from grasp_hal.control.engine import Action, Engine, Outcome
-from grasp_hal.control.primitives.common import strain_spanned
+from grasp_hal.control.primitives.sensing import strain_spanned
 from grasp_hal.evaluation.trials import trial_seed
 from grasp_hal.services.loopback import Loopback
 from grasp_hal.sim_driver.driver import SimDriver

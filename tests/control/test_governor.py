@@ -1,4 +1,4 @@
-"""The strain governor (common.StrainGovernor, common.governed): a squeeze that loads
+"""The strain governor (strain_governor.StrainGovernor, strain_governor.governed): a squeeze that loads
 one finger's gauge toward its limit has every finger's torque limit lowered before
 the limit, and the limit itself still stops the primitive with the fingers held.
 Scripted strain, no simulator: what the governor does with what it is given."""
@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from grasp_hal.control.engine import Action, Outcome
-from grasp_hal.control.primitives.common import StrainGovernor, finger_cmd, governed
+from grasp_hal.control.primitives.fingers import finger_cmd
+from grasp_hal.control.primitives.strain_governor import StrainGovernor, governed
 from grasp_hal.hal.hand import FingerStatus, HandCommand
 
 REF = 2048

@@ -127,7 +127,7 @@ def test_the_transport_does_not_restart_a_finger_that_stalled_on_the_object():
     goal), and its servo lead would build into the object (the Maglite's trial 96:
     F3 broke away, its gauge past the strain limit). held_where_stalled keeps it
     where it stalled; the other fingers get the hold's goals."""
-    from grasp_hal.control.primitives.common import held_where_stalled
+    from grasp_hal.control.primitives.fingers import held_where_stalled
     from grasp_hal.control.primitives.transport import TransportParams
 
     assert TransportParams().restart_stalled is False

@@ -4,7 +4,7 @@ and refused with the field's full name when wrong."""
 import pytest
 
 from grasp_hal.control.params import ParamError
-from grasp_hal.control.primitives.sequence import stage_params
+from grasp_hal.control.primitives.pick_place import stage_params
 
 
 def test_stage_maps_reach_their_stages():
@@ -54,8 +54,8 @@ def test_a_thin_object_is_held_where_it_was_pinched():
     """A thin object's grasp closes to the flat-distal angle and pushes on, and its
     lift and transport do not drive the fingers on past the pinch (THIN_SQUEEZE),
     unless the request says otherwise; others keep their defaults."""
+    from grasp_hal.control.primitives.pick_place import _object_choice
     from grasp_hal.control.primitives.preshape import THIN_ATTRACT, THIN_SQUEEZE, flat_distal_inner
-    from grasp_hal.control.primitives.sequence import _object_choice
 
     raw = {"transport": {"squeeze_advance": 0.1}, "grasp": {"f_attract": 3.0}}
     _, per = stage_params(raw)
@@ -76,8 +76,8 @@ def test_a_light_object_is_held_where_it_was_pinched(mass, squeeze):
     """An object the wrist cannot weigh (under the lift's min_payload_n, 0.5 N:
     the marker's 15 g) gets the thin object's hold but keeps the grasp of its
     shape; a heavier one, or one of unknown mass, keeps the defaults."""
+    from grasp_hal.control.primitives.pick_place import _object_choice
     from grasp_hal.control.primitives.preshape import THIN_SQUEEZE
-    from grasp_hal.control.primitives.sequence import _object_choice
 
     _, per = stage_params({})
     out = _object_choice(_Ctx(0.02, mass), per, {})
@@ -101,6 +101,6 @@ def test_a_light_object_is_held_where_it_was_pinched(mass, squeeze):
 ])
 def test_which_failures_are_tried_again(stage, reason, again):
     from grasp_hal.control.engine import Outcome
-    from grasp_hal.control.primitives.sequence import _retryable
+    from grasp_hal.control.primitives.recovery import retryable
 
-    assert _retryable(stage, Outcome(False, stage, reason, {})) is again
+    assert retryable(stage, Outcome(False, stage, reason, {})) is again

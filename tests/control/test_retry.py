@@ -123,7 +123,7 @@ def test_off_a_protruding_part_the_hammer_is_held_under_the_strain_limit(hammer)
 
 def _look_primitive(ctx, raw):
     from grasp_hal.control.engine import Action, Outcome
-    from grasp_hal.control.primitives.common import look_again
+    from grasp_hal.control.primitives.perceiving import look_again
 
     state = yield Action()
     before = ctx.perception["pos"].copy()

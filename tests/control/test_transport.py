@@ -3,7 +3,7 @@
 In-process (sim driver + controller engine, the same messages as the service). The
 pose integral that takes up a payload's sag used to integrate a long move's whole
 error and add it past the speed cap: a transport asked for 0.10 m/s ran at up to
-0.2 m/s and overshot (common.move_to_pose: conditional integration)."""
+0.2 m/s and overshot (palm_motion.move_to_pose: conditional integration)."""
 
 import numpy as np
 import pytest

@@ -29,11 +29,12 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from grasp_hal.control.primitives.baseline import BaselineParams
-from grasp_hal.control.primitives.basic import HandParams, MoveParams
 from grasp_hal.control.primitives.grasping import GraspParams
 from grasp_hal.control.primitives.landing import LandParams
+from grasp_hal.control.primitives.launching import LaunchParams
+from grasp_hal.control.primitives.moves import HandParams, MoveParams
+from grasp_hal.control.primitives.pick_place import PickPlaceParams
 from grasp_hal.control.primitives.release import ReleaseParams
-from grasp_hal.control.primitives.sequence import LaunchParams, PickPlaceParams
 from grasp_hal.control.primitives.transport import LiftParams, TransportParams
 from grasp_hal.hal.arm import WAM7_LIMITS
 from grasp_hal.hal.errors import MessageError

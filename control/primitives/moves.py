@@ -7,9 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_hal.control import _fast
-from grasp_hal.control.goals import Action, Context, Outcome
+from grasp_hal.control.goals import Action, Context, Outcome, Prim
 from grasp_hal.control.params import param, parse
-from grasp_hal.control.primitives.common import Prim, all_settled, finger_cmd, move_to_pose
+from grasp_hal.control.primitives.fingers import all_settled, finger_cmd
+from grasp_hal.control.primitives.palm_motion import move_to_pose
 from grasp_hal.robot_model.rotations import normalized_quat_to_mat
 
 
