@@ -122,7 +122,8 @@ def parse_error(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def objects_of(args: argparse.Namespace) -> list[tuple[str, Any]]:
-    from grasp_hal.sim_driver.objects import get_object, load_object_file
+    from grasp_hal.sim_driver.object_files import load_object_file
+    from grasp_hal.sim_driver.objects import get_object
 
     out: list[tuple[str, Any]] = []
     for name in args.object or ([] if args.object_file else LIBRARY_DEFAULT):
@@ -161,7 +162,7 @@ def main(args: argparse.Namespace) -> int:
     params = None
     if args.params:
         from grasp_hal.control.params import ParamError
-        from grasp_hal.control.primitives.sequence import stage_params
+        from grasp_hal.control.primitives.pick_place import stage_params
         from grasp_hal.services.configs import load_json_arg
 
         try:  # refused here, with the field named, not at every trial
