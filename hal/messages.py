@@ -83,15 +83,21 @@ class JointReference:
     kd: np.ndarray
 
     def __post_init__(self) -> None:
+        rows = []  # the checks on plain floats: one conversion each, not numpy's per-call cost
         for name in ("q", "dq", "ddq", "kp", "kd"):
             v = getattr(self, name)
-            if np.shape(v) != (N_JOINTS,) or not np.all(np.isfinite(v)):
+            if np.shape(v) != (N_JOINTS,):
                 raise ValueError(f"JointReference.{name}: expected {N_JOINTS} finite values")
-        if min(self.kp) < 0 or min(self.kd) < 0:
+            row = v.tolist() if isinstance(v, np.ndarray) else list(v)
+            if not all(map(math.isfinite, row)):
+                raise ValueError(f"JointReference.{name}: expected {N_JOINTS} finite values")
+            rows.append(row)
+        _, dq, ddq, kp, kd = rows
+        if min(kp) < 0 or min(kd) < 0:
             raise ValueError("JointReference: kp and kd must be >= 0")
-        if max(map(abs, self.dq)) > MAX_DQ_REF:
+        if max(map(abs, dq)) > MAX_DQ_REF:
             raise ValueError(f"JointReference.dq: joint velocities beyond +-{MAX_DQ_REF:g} rad/s")
-        if max(map(abs, self.ddq)) > MAX_DDQ_REF:
+        if max(map(abs, ddq)) > MAX_DDQ_REF:
             raise ValueError(f"JointReference.ddq: accelerations beyond +-{MAX_DDQ_REF:g} rad/s^2")
 
     def to_map(self) -> dict[str, list[float]]:
