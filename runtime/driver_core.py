@@ -24,11 +24,11 @@ from typing import Any
 
 import numpy as np
 
-from grasp_hal.hal.arm import ArmCommand
+from grasp_hal.hal.arm import WAM7_KD, WAM7_KP, ArmCommand
 from grasp_hal.hal.driver import Driver, Lifecycle, RobotState
 from grasp_hal.hal.errors import HalError
 from grasp_hal.hal.hand import HandCommand
-from grasp_hal.hal.messages import MAX_DQ_REF, CommandMsg, Mode, StateMsg
+from grasp_hal.hal.messages import MAX_DQ_REF, CommandMsg, JointReference, Mode, StateMsg
 from grasp_hal.runtime.errors import RequestError
 from grasp_hal.runtime.joint_servo import JointServo
 from grasp_hal.runtime.latency import CommandDelays, latency_ticks
@@ -87,6 +87,11 @@ class CoreConfig:
         servo_extrapolation: longest time the joint servo carries a reference forward
             [s]; None: the controller's period plus the latency plus one period, so a
             command one period late is still bridged.
+        hold_servo: in HOLD the arm stays in torque mode: the joint servo holds the
+            posture latched on entering it (the robot model's gravity, the WAM's hold
+            stiffness within the limits, critical damping), so re-arming needs no one at the
+            pendant; False: the HAL driver's own hold (the sim's brake, the WAM's
+            safety module to IDLE). ESTOP and FAULT always use the HAL driver's.
     """
 
     clock: str = "realtime"
@@ -97,6 +102,7 @@ class CoreConfig:
     latency_jitter: float = 0.0
     state_every: int = 1
     servo_extrapolation: float | None = None
+    hold_servo: bool = True
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
@@ -187,6 +193,7 @@ class DriverCore:
         self.trial: dict[str, Any] | None = None
         #: tracks the joint references of servo commands (the robot's own model, no world)
         self.servo = JointServo(config.control_period, config.extrapolation)
+        self.holding = False  # HOLD by the joint servo, the HAL driver still active
         self.every = config.state_every
         self.last_robot = driver.read()
 
@@ -210,14 +217,18 @@ class DriverCore:
         if why:
             raise RequestError("unsafe", f"cannot arm: {why}")
         self.last_robot = robot
-        self.driver.deactivate()  # the HAL driver activates on the first fresh command
+        if not self.holding:
+            self.driver.deactivate()  # the HAL driver activates on the first fresh command
+        # else the hold servo carries the arm until the first fresh command replaces it
         self.mode, self.reason, self.note = Mode.ACTIVE, "", ""
         self.arm_seq = self.seq + 1  # the first state of the armed period
         self._fresh_at = now
         self._ticks_without = 0
         self._last_hand = None
         self._last_arm = None
-        self.servo.clear()
+        if not self.holding:
+            self.servo.clear()
+        self.holding = False
         self._inbox.clear()
         return {"mode": self.mode.value, "armed_at": self.arm_seq}
 
@@ -272,8 +283,8 @@ class DriverCore:
         return trial
 
     def _enter(self, mode: Mode, reason: str) -> None:
-        if mode != Mode.ACTIVE:
-            self.servo.clear()
+        if mode != Mode.ACTIVE and not (mode == Mode.HOLD and (self.holding or self._start_hold())):
+            self._stop_hold()
             try:
                 self.driver.deactivate()  # latches the hold at the measured position
             except Exception as exc:
@@ -286,6 +297,53 @@ class DriverCore:
                 "mode %s -> %s%s", self.mode.value, mode.value, f" ({reason})" if reason else "",
             )
         self.mode, self.reason, self.note = mode, reason, ""
+
+    def _start_hold(self) -> bool:
+        """HOLD by the joint servo at the posture measured now, the hand held where it
+        is; False (the HAL driver's own hold then) when it is off or the HAL driver is
+        not active."""
+        r = self.last_robot
+        if not self.config.hold_servo or r is None or self.driver.lifecycle is not Lifecycle.ACTIVE:
+            return False
+        lim = self.config.limits
+        zero = np.zeros(7)
+        kp = np.minimum(WAM7_KP, lim.max_stiffness)
+        # critically damped on the model's joint inertias at this posture, so an arm
+        # caught moving stops with the least overshoot (the WAM's idle PD is underdamped)
+        model = self.servo.model
+        model.update(r.arm.q, r.arm.dq, r.hand)
+        kd = np.minimum(np.maximum(2.0 * np.sqrt(kp * np.diag(model.mass_matrix())), WAM7_KD), lim.max_damping)
+        ref = JointReference(q=np.array(r.arm.q), dq=zero, ddq=zero, kp=kp, kd=kd)
+        self.servo.set(ref, zero, self.seq)
+        self.holding = True
+        self._last_hand = None
+        try:
+            self._send_hand(HandCommand.hold(r.hand))
+        except Exception as exc:
+            log.error("hold: the hand did not take its hold: %s", exc)
+        return True
+
+    def _stop_hold(self) -> None:
+        self.servo.clear()
+        self.holding = False
+
+    def _hold_tick(self) -> None:
+        """One period of the hold servo; past a limit, the HAL driver's own hold."""
+        r = self.last_robot
+        why = None if r is None else arm_violation(r, self.config.limits)
+        if why is None:
+            try:
+                self.driver.arm.command_torque(ArmCommand.trusted(self._servo_torque()[0]))
+                return
+            except Exception as exc:
+                why = f"command failed: {type(exc).__name__}: {exc}"
+        log.warning("hold servo stopped (%s): the driver's own hold", why)
+        self._stop_hold()
+        self.note = f"hold servo stopped: {why}"
+        try:
+            self.driver.deactivate()
+        except Exception as exc:
+            log.error("deactivate failed: %s", exc)
 
     # ---------------------------------------------------------------- tick
 
@@ -350,6 +408,8 @@ class DriverCore:
             self._apply(self._due(), now)
         else:
             self._inbox.clear()
+            if self.holding:
+                self._hold_tick()
         # lockstep: simulated time moves only with the controller; an IDLE robot
         # (after a reset, before the goal arms it) waits frozen, so a trial's
         # outcome does not depend on how long the request took to arrive
@@ -563,6 +623,7 @@ class DriverCore:
             "state_every": self.every,
             "controller_period": self.every * self.config.control_period,
             "servo_extrapolation": self.config.extrapolation,
+            "holding": self.holding,
             "ticks": c.ticks,
             "applied": c.applied,
             "missed": c.missed,

@@ -165,7 +165,7 @@ def test_lockstep_watchdog_counts_ticks_and_holds_until_rearmed(core):
         assert s.mode == Mode.ACTIVE
     s = core.tick(None, 100.0)
     assert s.mode == Mode.HOLD and s.reason == "watchdog: no command for 12 ms"
-    assert core.driver.lifecycle is Lifecycle.INACTIVE
+    assert core.driver.lifecycle is Lifecycle.ACTIVE and core.holding  # the driver's hold servo
     s = core.tick(command(s.seq), 0.0)  # a command does not leave HOLD
     assert s.mode == Mode.HOLD
     assert core.arm(now=0.0)["mode"] == "active"
