@@ -12,8 +12,7 @@ import numpy as np
 
 from grasp_hal.evaluation.stats import wilson_ci
 from grasp_hal.evaluation.trials import TrialResult
-
-STRAIN_LIMIT = 1500.0  # counts from the landed reference: the grasp's strain_limit default
+from grasp_hal.hal.strain import STRAIN_LIMIT
 
 
 def commit() -> str:

@@ -15,6 +15,10 @@ RAW_UNLOADED = 2048
 RAW_SAFE_RANGE = (1000, 2800)
 #: The paper's contact threshold: a change of 50 counts from the reference.
 CONTACT_THRESHOLD = 50
+#: The grasp's strain limit: a change of this many counts from the landed reference
+#: (about 0.8 N m at the distal joint) fails the grasp; the one figure the primitives,
+#: the demo and the evaluation's breach count take.
+STRAIN_LIMIT = 1500.0
 
 
 @dataclass(frozen=True)

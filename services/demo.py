@@ -8,6 +8,7 @@ import sys
 import time
 from typing import Any
 
+from grasp_hal.hal.strain import STRAIN_LIMIT
 from grasp_hal.services.child_processes import StartError
 from grasp_hal.services.client import Client, ServiceError
 from grasp_hal.services.supervisor import Supervisor
@@ -97,7 +98,7 @@ def summary(object_name: str, seed: int, reply: dict[str, Any]) -> str:
             lines.append(f"  {name:10s} {ok} {took:5.2f} s  {st.get('reason', '')}".rstrip())
     if m.get("lift_height_m") is not None:
         lines.append(f"  lifted {100 * float(m['lift_height_m']):.1f} cm; largest strain change "
-                     f"{max(m.get('max_strain_delta', [0])):.0f} counts (limit 1500)")
+                     f"{max(m.get('max_strain_delta', [0])):.0f} counts (limit {STRAIN_LIMIT:.0f})")
     truth = reply.get("truth")
     if truth:
         lines.append(f"  put down {100 * truth['placement_error_m']:.1f} cm from the target "

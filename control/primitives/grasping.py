@@ -23,6 +23,7 @@ from grasp_hal.control.primitives.palm_motion import station_keep
 from grasp_hal.control.primitives.sensing import ForceFilter, SensorFault, StrainWatch, states_in
 from grasp_hal.control.primitives.strain_governor import StrainGovernor, governed, halted
 from grasp_hal.hal.hand import FingerStatus
+from grasp_hal.hal.strain import STRAIN_LIMIT
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,7 @@ class GraspParams:
     envelop_speed: float = param(1.0, 0.05, 2.5, "finger speed of the envelop's close [rad/s]. A blocked finger pushes only with the torque its servo's lead (20 N m/rad) builds before the stall rule (no progress for about 0.1 s) stops the motor: at 0.4 rad/s that is 0.8 N m, under the TorqueSwitch's 1.2 N m breakaway, so the distal links stall on a flat edge; at 1.0 rad/s they break away and curl over it")
     envelop_torque: float = param(1.8, 0.1, 1.8, "finger torque while enveloping [N m]")
     envelop_pair_scale: float = param(1.0, 0.2, 1.0, "F1's and F2's envelop torque relative to F3's (with pair_torque_scale on top where it applies); 1/(2 cos spread) balances the pair's push along F3's axis against F3's")
-    strain_limit: float = param(1500.0, 50.0, 2000.0, "abort above this strain change [counts]")
+    strain_limit: float = param(STRAIN_LIMIT, 50.0, 2000.0, "abort above this strain change [counts]")
     strain_soft: float = param(1200.0, 0.0, 2000.0, "strain governor (strain_governor.StrainGovernor): above this strain change on any finger every finger's torque limit is lowered, from the grasp through the transport, so a squeeze ends under strain_limit instead of at it [counts]; 0 = off")
     governor_rate: float = param(40.0, 0.5, 250.0, "above strain_soft the torque limits fall as exp(-governor_rate t) (8 % per 2 ms tick), fast enough for a squeeze on the 57 mm fingertip's lever to end under strain_limit; below strain_soft - 100 they come back by governor_rate / 4 per second [1/s]")
     governor_floor: float = param(0.3, 0.05, 1.0, "the governor lowers the torque limits to no less than this fraction")

@@ -13,6 +13,7 @@ from grasp_hal.control.primitives.fingers import finger_cmd
 from grasp_hal.control.primitives.palm_motion import GuardTripped, move_to_pose
 from grasp_hal.control.primitives.preshape import fingertip_offset
 from grasp_hal.control.primitives.sensing import ForceFilter, StrainWatch, states_in
+from grasp_hal.hal.strain import STRAIN_LIMIT
 
 if TYPE_CHECKING:
     from grasp_hal.control.primitives.pick_place import PickPlaceParams
@@ -75,13 +76,13 @@ def back_off(ctx: Context, p: PickPlaceParams, state, metrics: dict):  # noqa: A
         target = here + n * (extra + p.backoff_clearance)
         yield from move_to_pose(ctx, target, rot, speed=0.05, tol=0.003, timeout_s=4.0)
     state = yield Action(xdot=np.zeros(6))
-    if float(np.max(sw.max_delta)) > 1500.0:
+    if float(np.max(sw.max_delta)) > STRAIN_LIMIT:
         return report("strain above the limit while backing off"), state
     hand = finger_cmd((inner,) * 3, state.robot.hand.spread, 0.8, 1.0)
     t0 = state.robot.t
     while state.robot.t - t0 < 1.2:  # open, watching the strain
         sw.update(state)
-        if float(np.max(sw.max_delta)) > 1500.0:
+        if float(np.max(sw.max_delta)) > STRAIN_LIMIT:
             return report("strain above the limit while opening"), state
         state = yield Action(xdot=np.zeros(6), hand=hand)
         hand = None
