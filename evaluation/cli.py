@@ -205,6 +205,8 @@ def main(args: argparse.Namespace) -> int:
               "latency_jitter": args.latency_jitter,
               "controller_rate": args.controller_rate or 1.0 / CONTROL_PERIOD, "commit": commit(),
               "driver": args.driver if args.bus is None else f"{args.driver} --bus {args.bus}"}
+    if args.watchdog is not None:
+        config["watchdog"] = args.watchdog
     if args.sweep:
         config["sweep"] = True
     kept: list = []
@@ -270,7 +272,7 @@ def main(args: argparse.Namespace) -> int:
         config["robots"], config["in_process"] = [], True
         t0 = time.monotonic()
         results = run_all_in_process(specs, args.workers, config["command_latency"], config["latency_jitter"],
-                                     args.controller_rate, Progress(len(specs)))
+                                     args.controller_rate, Progress(len(specs)), watchdog=args.watchdog)
         config["trials_wall_s"] = wall = time.monotonic() - t0
         config["trials_per_minute"] = 60.0 * len(results) / wall if wall > 0 else 0.0
     elif args.connect:

@@ -20,14 +20,15 @@ _LB: dict[str, Any] = {}
 class LoopbackClient:
     """The few `services.client.Client` calls `run_trial` makes, on a Loopback."""
 
-    def __init__(self, command_latency: float, latency_jitter: float, controller_rate: float | None) -> None:
+    def __init__(self, command_latency: float, latency_jitter: float, controller_rate: float | None,
+                 watchdog: float | None = None) -> None:
         from grasp_hal.control.engine import Engine
         from grasp_hal.services.loopback import Loopback, core_config
         from grasp_hal.sim_driver.driver import SimDriver
 
         drv = SimDriver()
         self.lb = Loopback(drv, Engine(), core_config(drv.control_period, command_latency, latency_jitter,
-                                                       controller_rate))
+                                                       controller_rate, watchdog))
 
     def reset(self, **kwargs: Any) -> dict[str, Any]:
         return self.lb.reset(**kwargs)
@@ -40,8 +41,9 @@ class LoopbackClient:
         return {"pos": pos, "quat": quat, "truth": self.lb.driver.trial_truth()}
 
 
-def _init(command_latency: float, latency_jitter: float, controller_rate: float | None) -> None:
-    _LB["client"] = LoopbackClient(command_latency, latency_jitter, controller_rate)
+def _init(command_latency: float, latency_jitter: float, controller_rate: float | None,
+          watchdog: float | None) -> None:
+    _LB["client"] = LoopbackClient(command_latency, latency_jitter, controller_rate, watchdog)
 
 
 def _one(spec: TrialSpec) -> TrialResult:
@@ -52,10 +54,10 @@ def _one(spec: TrialSpec) -> TrialResult:
 
 def run_all_in_process(specs: Sequence[TrialSpec], workers: int, command_latency: float,
                        latency_jitter: float, controller_rate: float | None = None,
-                       progress: Progress | None = None) -> list[TrialResult]:
+                       progress: Progress | None = None, watchdog: float | None = None) -> list[TrialResult]:
     """Every spec on `workers` processes; the results in the specs' order."""
     out: list[TrialResult] = []
-    init = (command_latency, latency_jitter, controller_rate)
+    init = (command_latency, latency_jitter, controller_rate, watchdog)
     with ProcessPoolExecutor(workers, initializer=_init, initargs=init) as ex:
         for res in ex.map(_one, specs):
             out.append(res)

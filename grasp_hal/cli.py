@@ -18,7 +18,7 @@ def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="grasp-hal", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--log", default="WARNING", help="log level (default %(default)s)")
+    ap.add_argument("--log", default=None, help="log level (default WARNING; launch: INFO)")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     services_cli.add_commands(sub)
     add_objects_command(sub)

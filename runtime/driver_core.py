@@ -39,6 +39,7 @@ from grasp_hal.runtime.safety import (
     force_violation,
     guard_hand,
 )
+from grasp_hal.runtime.settings import check_settings, setting
 
 log = logging.getLogger(__name__)
 
@@ -152,6 +153,46 @@ class CoreConfig:
         if self.servo_extrapolation is not None:
             return float(self.servo_extrapolation)
         return (self.state_every + self.latency_ticks + 1) * self.control_period
+
+
+@dataclass(frozen=True)
+class CoreSettings:
+    """What a stack sets of the driver's loop (``driver.core``), in SI units; `core_config`
+    resolves it, with the driver's period, into a `CoreConfig`."""
+
+    clock: str = setting("realtime", choices=CLOCKS,
+                         doc="realtime (wall-clock ticks) or lockstep (each tick waits for its command)")
+    watchdog: float | None = setting(None, 0.002, 1.0, "seconds",
+                                     "longest time without a fresh command while ACTIVE; null: `default_watchdog`")
+    command_latency: float | None = setting(None, 0.0, 1.0, "seconds",
+                                            "simulated command latency; null: one period for a simulated driver, "
+                                            "none for a real one (its latency is real)")
+    latency_jitter: float = setting(0.0, 0.0, 0.99, "a probability",
+                                    "probability that a simulated command acts one period later still")
+    controller_rate: float | None = setting(None, 1.0, 10_000.0, "Hz",
+                                            "the controller's rate, the driver's divided by a whole number; "
+                                            "null: the driver's")
+    hold_servo: bool = setting(True, doc="HOLD by the joint servo (`CoreConfig.hold_servo`)")
+    lockstep_wait: float = setting(2.0, 0.001, 60.0, "seconds",
+                                   "lockstep: longest wait for the command answering a state")
+    lockstep_resend: float = setting(0.05, 0.001, 60.0, "seconds",
+                                     "lockstep: re-publish the state after this long without its command")
+
+    def __post_init__(self) -> None:
+        check_settings(self)
+
+    def core_config(self, control_period: float, limits: SafetyLimits, command_latency: float,
+                    latency_jitter: float) -> CoreConfig:
+        """The core's config at the driver's `control_period` with the resolved latency.
+
+        Raises:
+            ValueError: a rate or latency this period or watchdog does not allow.
+        """
+        every = state_every(self.controller_rate, control_period)
+        watchdog = default_watchdog(control_period, every) if self.watchdog is None else float(self.watchdog)
+        return CoreConfig(clock=self.clock, control_period=control_period, watchdog=watchdog, limits=limits,
+                          command_latency=command_latency, latency_jitter=latency_jitter, state_every=every,
+                          hold_servo=self.hold_servo)
 
 
 @dataclass
@@ -616,7 +657,7 @@ class DriverCore:
             "lifecycle": self.driver.lifecycle.value,
             "clock": self.config.clock,
             "control_period": self.config.control_period,
-            "watchdog_ms": self.config.watchdog * 1e3,
+            "watchdog": self.config.watchdog,
             "command_latency": self.config.command_latency,
             "latency_ticks": self.config.latency_ticks,
             "latency_jitter": self.config.latency_jitter,
@@ -624,6 +665,8 @@ class DriverCore:
             "controller_period": self.every * self.config.control_period,
             "servo_extrapolation": self.config.extrapolation,
             "holding": self.holding,
+            "hold_servo": self.config.hold_servo,
+            "limits": self.config.limits.as_dict(),
             "ticks": c.ticks,
             "applied": c.applied,
             "missed": c.missed,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -17,64 +18,68 @@ from grasp_hal.hal.arm import WAM7_LIMITS, JointLimits
 from grasp_hal.hal.driver import RobotState
 from grasp_hal.hal.hand import FINGERS, HandCommand, HandMode, HandState
 from grasp_hal.hal.strain import RAW_SAFE_RANGE, StrainReading
+from grasp_hal.runtime.settings import check_settings, setting
+
+#: The joint velocity feedback gain a command may ask for at most [N m s/rad]: K dt / I stays
+#: well under 2 for the lightest wrist inertia.
+MAX_DAMPING = np.array([100.0, 100.0, 50.0, 50.0, 10.0, 10.0, 2.5])
+#: The joint stiffness a joint reference may ask for at most [N m/rad]: three times the
+#: controller's hold gains, K dt^2 / I well under 1 for the lightest wrist inertia.
+MAX_STIFFNESS = np.array([900.0, 1800.0, 600.0, 450.0, 60.0, 60.0, 12.0])
 
 
 @dataclass(frozen=True)
 class SafetyLimits:
-    """What the driver node enforces.
+    """What the driver node enforces (a stack's ``driver.limits``).
 
     Attributes:
-        joints: joint position, velocity and torque limits.
-        position_tolerance: how far beyond a joint limit the arm may be before
-            HOLD [rad]; inside it, only moving further out trips.
-        outward_speed: speed away from the range that trips inside the tolerance [rad/s].
-        force_limit: largest wrist force magnitude [N].
-        strain_range: raw strain counts outside which a finger stops closing.
-        max_damping: largest joint velocity feedback gain a command may ask the
-            driver to refresh every tick [N m s/rad]; larger gains are clamped
-            (K dt / I must stay well under 2 for the lightest wrist inertia).
-        max_stiffness: largest joint stiffness a joint reference may ask the driver's
-            servo for [N m/rad]; larger gains are clamped (three times the controller's
-            hold gains: K dt^2 / I stays well under 1 for the lightest wrist inertia).
+        joints: joint position, velocity and torque limits (the arm's, or tighter).
+        strain_range: raw strain counts [lo, hi] outside which a finger stops closing.
+        The other fields' docs and ranges are in their `setting`.
     """
 
     joints: JointLimits = field(default_factory=lambda: WAM7_LIMITS)
-    position_tolerance: float = 0.05
-    outward_speed: float = 0.05
-    force_limit: float = 80.0
+    position_tolerance: float = setting(0.05, 0.0, 1.0, "radians", "how far beyond a joint limit the arm may be "
+                                        "before HOLD; inside it, only moving further out trips")
+    outward_speed: float = setting(0.05, 0.0, 2.5, "rad/s",
+                                   "speed away from the range that trips inside the tolerance")
+    force_limit: float = setting(80.0, 1.0, 10_000.0, "newtons", "largest wrist force magnitude")
     strain_range: tuple[int, int] = RAW_SAFE_RANGE
-    max_damping: np.ndarray = field(
-        default_factory=lambda: np.array([100.0, 100.0, 50.0, 50.0, 10.0, 10.0, 2.5])
-    )
-    max_stiffness: np.ndarray = field(
-        default_factory=lambda: np.array([900.0, 1800.0, 600.0, 450.0, 60.0, 60.0, 12.0])
-    )
+    max_damping: np.ndarray = setting(MAX_DAMPING, 0.0, MAX_DAMPING, "gains [N m s/rad]",
+                                      "largest joint velocity feedback gain a command may ask the driver to "
+                                      "refresh every tick; larger gains are clamped", size=7)
+    max_stiffness: np.ndarray = setting(MAX_STIFFNESS, 0.0, MAX_STIFFNESS, "gains [N m/rad]",
+                                        "largest joint stiffness a joint reference may ask the driver's servo "
+                                        "for; larger gains are clamped", size=7)
 
     def __post_init__(self) -> None:
-        for name in ("position_tolerance", "outward_speed", "force_limit"):
-            v = getattr(self, name)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, (int, float))
-                or not math.isfinite(v)
-                or v < 0
-            ):
-                raise ValueError(f"safety.{name}: expected a finite number >= 0, got {v!r}")
-        kd = np.asarray(self.max_damping, dtype=float)
-        if kd.shape != (7,) or not np.all(np.isfinite(kd)) or np.any(kd < 0):
-            raise ValueError(
-                f"safety.max_damping: expected 7 finite gains >= 0, got {self.max_damping!r}"
-            )
-        kp = np.asarray(self.max_stiffness, dtype=float)
-        if kp.shape != (7,) or not np.all(np.isfinite(kp)) or np.any(kp < 0):
-            raise ValueError(
-                f"safety.max_stiffness: expected 7 finite gains >= 0, got {self.max_stiffness!r}"
-            )
-        lo, hi = self.strain_range
-        if not 0 <= lo < hi <= 4095:
-            raise ValueError(
-                f"safety.strain_range: need 0 <= lo < hi <= 4095, got {self.strain_range}"
-            )
+        j, arm = self.joints, WAM7_LIMITS
+        if not isinstance(j, JointLimits):
+            raise ValueError(f"joints: expected joint limits, got {j!r}")
+        if (np.any(j.lower < arm.lower) or np.any(j.upper > arm.upper) or np.any(j.velocity > arm.velocity)
+                or np.any(j.torque > arm.torque)):
+            raise ValueError("joints: expected the WAM's limits or tighter (lower >= "
+                             f"{arm.lower.tolist()}, upper <= {arm.upper.tolist()}, velocity <= "
+                             f"{arm.velocity.tolist()}, torque <= {arm.torque.tolist()})")
+        check_settings(self)
+        sr = self.strain_range
+        if (not isinstance(sr, (tuple, list)) or len(sr) != 2 or not all(type(x) is int for x in sr)
+                or not 0 <= sr[0] < sr[1] <= 4095):
+            raise ValueError(f"strain_range: expected whole counts [lo, hi] with 0 <= lo < hi <= 4095, got {sr!r}")
+        object.__setattr__(self, "strain_range", tuple(sr))
+
+    def as_dict(self) -> dict[str, Any]:
+        """The limits as plain values (JSON), every field by its name."""
+        j = self.joints
+        return {
+            "joints": {k: getattr(j, k).tolist() for k in ("lower", "upper", "velocity", "torque")},
+            "position_tolerance": self.position_tolerance,
+            "outward_speed": self.outward_speed,
+            "force_limit": self.force_limit,
+            "strain_range": list(self.strain_range),
+            "max_damping": self.max_damping.tolist(),
+            "max_stiffness": self.max_stiffness.tolist(),
+        }
 
 
 _LISTS: dict[int, tuple[JointLimits, np.ndarray, list[float], list[float], list[float]]] = {}

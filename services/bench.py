@@ -39,7 +39,7 @@ import threading
 import time
 from typing import Any
 
-from grasp_hal.runtime.driver_core import state_every
+from grasp_hal.runtime.driver_core import CoreSettings, state_every
 from grasp_hal.services.stats import summarize
 from grasp_hal.services.zenoh_config import ZenohConfig, free_port, open_session
 
@@ -58,24 +58,27 @@ def sim_timing(rate: float) -> tuple[float, float]:
 def run_loop(
     rate: float, seconds: float, child_mode: str = "peer", nice: int = 0,
     command_latency: float | None = None, latency_jitter: float = 0.0, controller_rate: float | None = None,
+    watchdog: float | None = None,
 ) -> dict[str, Any]:
     from grasp_hal.services.client import Client
+    from grasp_hal.services.driver_config import DriverSettings
     from grasp_hal.services.supervisor import Supervisor
     from grasp_hal.services.supervisor_config import SupervisorConfig
 
     period, timestep = sim_timing(rate)
     ep = f"tcp/127.0.0.1:{free_port()}"
+    if watchdog is None:  # five periods, at least 10 ms, and the slower controller's periods
+        watchdog = max(0.010, 5 * period) + (state_every(controller_rate, period) - 1) * period
     cfg = SupervisorConfig(
         listen=(ep,),
-        clock="realtime",
         child_mode=child_mode,
         log_level="WARNING",
-        driver_config={"control_period": period, "timestep": timestep},
-        watchdog_ms=max(10.0, 5 * period * 1e3) + (state_every(controller_rate, period) - 1) * period * 1e3,
+        driver=DriverSettings(
+            config={"control_period": period, "timestep": timestep},
+            core=CoreSettings(clock="realtime", watchdog=watchdog, command_latency=command_latency,
+                              latency_jitter=latency_jitter, controller_rate=controller_rate),
+        ),
         nice=nice,
-        command_latency=command_latency,
-        latency_jitter=latency_jitter,
-        controller_rate=controller_rate,
     )
     sup = Supervisor(cfg)
     try:
@@ -156,8 +159,9 @@ def run_pingpong(rate: float, seconds: float, size: int = 480, nice: int = 0) ->
 def bench_loop(
     rate: float, seconds: float, child_mode: str = "peer", nice: int = 0,
     command_latency: float | None = None, latency_jitter: float = 0.0, controller_rate: float | None = None,
+    watchdog: float | None = None,
 ) -> dict[str, Any]:
-    loop = run_loop(rate, seconds, child_mode, nice, command_latency, latency_jitter, controller_rate)
+    loop = run_loop(rate, seconds, child_mode, nice, command_latency, latency_jitter, controller_rate, watchdog)
     floor = run_pingpong(rate, seconds, nice=nice)
     return {"loop": loop, "zenoh_pingpong": floor}
 
@@ -167,17 +171,21 @@ def bench_loop(
 
 def run_lockstep(object_name: str, seed: int, child_mode: str = "peer", nice: int = 0,
                  timeout: float = 600.0, command_latency: float | None = None,
-                 latency_jitter: float = 0.0, controller_rate: float | None = None) -> dict[str, Any]:
+                 latency_jitter: float = 0.0, controller_rate: float | None = None,
+                 watchdog: float | None = None) -> dict[str, Any]:
     """One pick-and-place on the lockstep clock through the processes."""
     from grasp_hal.services.client import Client
+    from grasp_hal.services.driver_config import DriverSettings
     from grasp_hal.services.supervisor import Supervisor
     from grasp_hal.services.supervisor_config import SupervisorConfig
 
     ep = f"tcp/127.0.0.1:{free_port()}"
-    cfg = SupervisorConfig(listen=(ep,), clock="lockstep", child_mode=child_mode, log_level="WARNING",
-                           driver_config={"object": object_name}, nice=nice,
-                           command_latency=command_latency, latency_jitter=latency_jitter,
-                           controller_rate=controller_rate)
+    cfg = SupervisorConfig(
+        listen=(ep,), child_mode=child_mode, log_level="WARNING", nice=nice,
+        driver=DriverSettings(config={"object": object_name},
+                              core=CoreSettings(clock="lockstep", watchdog=watchdog, command_latency=command_latency,
+                                                latency_jitter=latency_jitter, controller_rate=controller_rate)),
+    )
     sup = Supervisor(cfg)
     try:
         sup.start()
@@ -217,7 +225,7 @@ def run_lockstep(object_name: str, seed: int, child_mode: str = "peer", nice: in
 
 def run_in_process(object_name: str, seed: int, primitive: str = "pick_and_place",
                    command_latency: float | None = None, latency_jitter: float = 0.0,
-                   controller_rate: float | None = None) -> dict[str, Any]:
+                   controller_rate: float | None = None, watchdog: float | None = None) -> dict[str, Any]:
     """The same trial in one process, on the service's lockstep path without any
     transport (`sim_driver.loopback.Loopback`: the driver's `DriverCore`, the messages
     encoded and decoded, `Engine.step`, in the processes' order): the driver's side
@@ -234,7 +242,7 @@ def run_in_process(object_name: str, seed: int, primitive: str = "pick_and_place
 
     latency = DEFAULT_COMMAND_LATENCY if command_latency is None else command_latency
     drv = SimDriver(object=object_name)
-    lb = Loopback(drv, Engine(), core_config(drv.control_period, latency, latency_jitter, controller_rate))
+    lb = Loopback(drv, Engine(), core_config(drv.control_period, latency, latency_jitter, controller_rate, watchdog))
     lb.reset(object=object_name, seed=seed)
     pc = time.perf_counter
     physics = [0.0]
@@ -292,12 +300,13 @@ def run_in_process(object_name: str, seed: int, primitive: str = "pick_and_place
 
 def bench_lockstep(object_name: str = "hammer", seed: int = 1, child_mode: str = "peer",
                    nice: int = 0, pingpong_seconds: float = 10.0, command_latency: float | None = None,
-                   latency_jitter: float = 0.0, controller_rate: float | None = None) -> dict[str, Any]:
+                   latency_jitter: float = 0.0, controller_rate: float | None = None,
+                   watchdog: float | None = None) -> dict[str, Any]:
     """`grasp-hal bench lockstep`: the service's lockstep speed beside its floors."""
     lock = run_lockstep(object_name, seed, child_mode, nice, command_latency=command_latency,
-                        latency_jitter=latency_jitter, controller_rate=controller_rate)
+                        latency_jitter=latency_jitter, controller_rate=controller_rate, watchdog=watchdog)
     alone = run_in_process(object_name, seed, command_latency=command_latency, latency_jitter=latency_jitter,
-                           controller_rate=controller_rate)
+                           controller_rate=controller_rate, watchdog=watchdog)
     floor = run_pingpong(0.0, pingpong_seconds, nice=nice)
     period_us = alone["control_period_s"] * 1e6
     rtt = (floor.get("rtt_us") or {}).get("p50")

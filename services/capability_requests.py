@@ -49,7 +49,7 @@ class CapabilityRequests:
         else:
             why = ("drives a real robot: it has no simulated world (trials, truth, faults, video); "
                    "for those launch --driver sim, or --driver barrett --bus emulator")
-        message = f"{name}: refused: the {self.config.driver} driver{where} {why}"
+        message = f"{name}: refused: the {self.config.driver.name} driver{where} {why}"
 
         def refuse(req: dict[str, Any]) -> dict[str, Any]:
             raise RequestError("unsupported", message)

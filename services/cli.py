@@ -27,8 +27,9 @@ def add_commands(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the command parsed into `args` (its `fn`), with the CLI's logging and exit codes."""
-    level = args.log.upper()
-    if args.command == "launch" and args.log == "WARNING":
+    args.log_given = args.log is not None
+    level = (args.log or "WARNING").upper()
+    if args.command == "launch" and args.log is None:
         level = "INFO"
     logging.basicConfig(
         level=level, stream=sys.stderr, format="%(asctime)s %(name)s %(levelname)s %(message)s"

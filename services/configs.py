@@ -12,7 +12,7 @@ import logging
 import os
 from typing import Any, TypeVar
 
-from grasp_hal.services.zenoh_config import ZenohConfig
+import numpy as np
 
 T = TypeVar("T")
 
@@ -21,25 +21,50 @@ class ConfigError(ValueError):
     """A process config is wrong; the message names the field."""
 
 
-def from_dict(cls: type[T], data: dict[str, Any], where: str) -> T:
-    """`cls(**data)` with lists turned into tuples and a nested ``zenoh`` map into a ZenohConfig."""
+def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
+    """`cls(**data)`, a nested map built into the field's dataclass (the type of its
+    default) and a list into a tuple where the default is one.
+
+    An error names the dotted field (`where` its section): ``driver.core.watchdog:
+    expected seconds in [0.002, 1], got 5``.
+    """
     if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a map, got {type(data).__name__}")
+        raise ConfigError(f"{where or 'config'}: expected a map, got {type(data).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise ConfigError(f"{where}: unknown field(s) {unknown}; allowed: {sorted(fields)}")
+        raise ConfigError(f"{where or 'config'}: unknown field(s) {unknown}; allowed: {sorted(fields)}")
     kwargs: dict[str, Any] = {}
     for k, v in data.items():
-        if k == "zenoh" and isinstance(v, dict):
-            v = from_dict(ZenohConfig, v, f"{where}.zenoh")
-        elif isinstance(v, list) and k != "driver_config":
+        default = _default(fields[k])
+        if dataclasses.is_dataclass(default) and isinstance(v, dict):
+            # a field its class requires (no default) is the default instance's unless given
+            required = {f.name: getattr(default, f.name) for f in dataclasses.fields(default)
+                        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+            v = from_dict(type(default), {**_plain(required), **v}, f"{where}.{k}" if where else k)
+        elif isinstance(default, tuple) and isinstance(v, list):
             v = tuple(v)
         kwargs[k] = v
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+        msg = str(exc)
+        if not where:
+            raise ConfigError(msg) from None
+        head = msg.split(":", 1)[0].split(".", 1)[0].split("[", 1)[0]
+        raise ConfigError(f"{where}.{msg}" if head in fields else f"{where}: {msg}") from None
+
+
+def _plain(values: dict[str, Any]) -> dict[str, Any]:
+    return {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in values.items()}
+
+
+def _default(f: dataclasses.Field[Any]) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
 
 
 def to_dict(config: Any) -> dict[str, Any]:
@@ -49,6 +74,8 @@ def to_dict(config: Any) -> dict[str, Any]:
         v = getattr(config, f.name)
         if dataclasses.is_dataclass(v):
             v = to_dict(v)
+        elif isinstance(v, np.ndarray):
+            v = v.tolist()
         out[f.name] = v
     return out
 
@@ -110,8 +137,12 @@ def node_entry(argv: list[str] | None, prog: str, doc: str | None, cls: type[T],
 
 
 def add_latency_arguments(p: Any) -> None:
-    """``--command-latency S`` and ``--latency-jitter P``: the simulated command latency
-    (`runtime.latency`), the default the sim's, one control period; and ``--controller-rate HZ``."""
+    """The driver loop's timing flags (a stack's ``driver.core``): ``--command-latency S`` and
+    ``--latency-jitter P`` (the simulated command latency, `runtime.latency`), ``--controller-rate
+    HZ`` and ``--watchdog S``."""
+    p.add_argument("--watchdog", type=float, default=None, metavar="S",
+                   help="command watchdog [s] (default 0.01 at the controller's default rate, plus the "
+                        "controller's extra periods when it runs slower)")
     p.add_argument("--controller-rate", type=float, default=None, metavar="HZ",
                    help="the controller's rate: the driver's 500 Hz divided by a whole number "
                         "(default: 500); slower, the driver's joint servo carries the arm between commands")
@@ -124,8 +155,17 @@ def add_latency_arguments(p: Any) -> None:
                         "trial's seed (default %(default)s)")
 
 
+#: The timing flags' fields of ``driver.core`` (`add_latency_arguments`).
+TIMING_FLAGS = ("watchdog", "controller_rate", "command_latency", "latency_jitter")
+
+
+def timing_of(args: Any) -> dict[str, Any]:
+    """The ``driver.core`` fields the timing flags of `args` set (those given)."""
+    return {k: getattr(args, k) for k in TIMING_FLAGS if getattr(args, k, None) is not None}
+
+
 def latency_flags(args: Any) -> list[str]:
-    """The latency flags of `args` as `grasp-hal launch` arguments (for child stacks)."""
+    """The timing flags of `args` (`add_latency_arguments`) as `grasp-hal launch` arguments (for child stacks)."""
     out: list[str] = []
     if getattr(args, "command_latency", None) is not None:
         out += ["--command-latency", repr(float(args.command_latency))]
@@ -133,6 +173,8 @@ def latency_flags(args: Any) -> list[str]:
         out += ["--latency-jitter", repr(float(args.latency_jitter))]
     if getattr(args, "controller_rate", None) is not None:
         out += ["--controller-rate", repr(float(args.controller_rate))]
+    if getattr(args, "watchdog", None) is not None:
+        out += ["--watchdog", repr(float(args.watchdog))]
     return out
 
 
@@ -142,7 +184,7 @@ BUSES = ("adapter", "emulator")
 
 def add_driver_arguments(p: Any, object_help: str | None = None) -> None:
     """``--driver NAME`` and ``--bus adapter|emulator`` (the Barrett driver's bus)."""
-    p.add_argument("--driver", default="sim", help="HAL driver: sim or barrett (default %(default)s)")
+    p.add_argument("--driver", default="sim", help="HAL driver: sim or barrett (default sim)")
     p.add_argument("--bus", choices=BUSES, default=None,
                    help="barrett: 'adapter' (the arm's CAN adapter, driver config can_backend and "
                         "can_interface; the default) or 'emulator' (the WAM emulated at the CAN level, "

@@ -12,6 +12,27 @@ from grasp_hal.services.keys import Keys
 from grasp_hal.services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig
 
 EXIT_CONFIG = 2
+#: The controller's primitive registry by default.
+PRIMITIVES = "grasp_hal.control.primitives:PRIMITIVES"
+
+
+def check_primitives(spec: Any) -> None:
+    if not isinstance(spec, str) or ":" not in spec:
+        raise ValueError(f"primitives: expected 'module:ATTRIBUTE', got {spec!r}")
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """A stack's controller (``controller``).
+
+    Attributes:
+        primitives: ``module:ATTRIBUTE`` of the primitive registry (name -> function).
+    """
+
+    primitives: str = PRIMITIVES
+
+    def __post_init__(self) -> None:
+        check_primitives(self.primitives)
 
 
 @dataclass(frozen=True)
@@ -35,7 +56,7 @@ class ControllerNodeConfig:
     """
 
     robot: str = "wam0"
-    primitives: str = "grasp_hal.control.primitives:PRIMITIVES"
+    primitives: str = PRIMITIVES
     dt: float = 0.002
     driver_lost_ms: float = 100.0
     arm_timeout_s: float = 2.0
@@ -52,8 +73,7 @@ class ControllerNodeConfig:
         Keys(self.robot)
         if self.clock not in ("realtime", "lockstep"):
             raise ValueError(f"clock: expected 'realtime' or 'lockstep', got {self.clock!r}")
-        if not isinstance(self.primitives, str) or ":" not in self.primitives:
-            raise ValueError(f"primitives: expected 'module:ATTRIBUTE', got {self.primitives!r}")
+        check_primitives(self.primitives)
         for name, lo, hi in (
             ("dt", 1e-4, 0.1),
             ("driver_lost_ms", 5.0, 60_000.0),

@@ -9,8 +9,10 @@ import time
 from typing import Any
 
 from grasp_hal.hal.strain import STRAIN_LIMIT
+from grasp_hal.runtime.driver_core import CoreSettings
 from grasp_hal.services.child_processes import StartError
 from grasp_hal.services.client import Client, ServiceError
+from grasp_hal.services.driver_config import DriverSettings
 from grasp_hal.services.supervisor import Supervisor
 from grasp_hal.services.supervisor_config import SupervisorConfig
 from grasp_hal.services.zenoh_config import free_port
@@ -27,6 +29,7 @@ def main(
     command_latency: float | None = None,
     latency_jitter: float = 0.0,
     controller_rate: float | None = None,
+    watchdog: float | None = None,
     as_json: bool = False,
     driver: str = "sim",
     driver_config: dict[str, Any] | None = None,
@@ -37,10 +40,12 @@ def main(
     object in its scene by default; ``barrett`` on the emulator's bus runs trials too)."""
     ep = f"tcp/127.0.0.1:{free_port()}"
     config = SupervisorConfig(
-        listen=(ep,), clock=clock, driver=driver,
-        driver_config={"object": object_name} if driver_config is None else driver_config,
-        log_level="WARNING",
-        command_latency=command_latency, latency_jitter=latency_jitter, controller_rate=controller_rate,
+        listen=(ep,), log_level="WARNING",
+        driver=DriverSettings(
+            name=driver, config={"object": object_name} if driver_config is None else driver_config,
+            core=CoreSettings(clock=clock, watchdog=watchdog, command_latency=command_latency,
+                              latency_jitter=latency_jitter, controller_rate=controller_rate),
+        ),
     )
     sup = Supervisor(config)
     try:

@@ -32,8 +32,7 @@ from grasp_hal.hal.driver import Driver
 from grasp_hal.hal.errors import ConfigurationError, MessageError
 from grasp_hal.hal.messages import CommandMsg, Mode, encode_state
 from grasp_hal.hal.simulation import Diagnostics
-from grasp_hal.runtime.driver_core import CoreConfig, DriverCore, default_watchdog, state_every
-from grasp_hal.runtime.safety import SafetyLimits
+from grasp_hal.runtime.driver_core import DriverCore
 from grasp_hal.services.capability_requests import CAPABILITY_REQUESTS, CapabilityRequests
 from grasp_hal.services.command_faults import CommandFaults
 from grasp_hal.services.command_intake import CommandIntake
@@ -67,26 +66,13 @@ class DriverNode(CommandIntake, DriverRequests, CapabilityRequests):
         self.driver = driver
         self.stop = stop
         self.period = float(driver.control_period)
-        limits = SafetyLimits(
-            force_limit=config.force_limit_n, position_tolerance=config.position_tolerance
-        )
+        settings = config.driver
         try:
-            every = state_every(config.controller_rate, self.period)
+            core = settings.core.core_config(self.period, settings.limits, resolve_latency(config, driver),
+                                             settings.core.latency_jitter if simulated(driver) else 0.0)
         except ValueError as exc:
-            raise ConfigurationError(str(exc)) from None
-        self.core = DriverCore(
-            driver,
-            CoreConfig(
-                clock=config.clock,
-                control_period=self.period,
-                watchdog=(default_watchdog(self.period, every) if config.watchdog_ms is None
-                          else config.watchdog_ms / 1e3),
-                state_every=every,
-                limits=limits,
-                command_latency=resolve_latency(config, driver),
-                latency_jitter=config.latency_jitter if simulated(driver) else 0.0,
-            ),
-        )
+            raise ConfigurationError(f"driver.core.{exc}") from None
+        self.core = DriverCore(driver, core)
         self.requests: queue.SimpleQueue[tuple[str, Any, dict[str, Any], bool]] = (
             queue.SimpleQueue()
         )
@@ -182,9 +168,9 @@ class DriverNode(CommandIntake, DriverRequests, CapabilityRequests):
         self._decl.append(session.liveliness().declare_token(k.alive("driver")))
         log.info(
             "driver %s ready: robot %s, clock %s, period %.1f ms",
-            self.config.driver,
+            self.config.driver.name,
             self.config.robot,
-            self.config.clock,
+            self.core.config.clock,
             self.period * 1e3,
         )
         self._deadline = time.monotonic()
@@ -215,11 +201,11 @@ class DriverNode(CommandIntake, DriverRequests, CapabilityRequests):
     def _wait(self) -> None:
         """Until the next tick: the wall-clock deadline, or (lockstep, ACTIVE) the
         command answering the state just published. Requests are served meanwhile."""
-        lockstep = self.config.clock == "lockstep" and self.core.mode == Mode.ACTIVE
+        lockstep = self.core.config.clock == "lockstep" and self.core.mode == Mode.ACTIVE
         now = time.monotonic()
         if lockstep:
-            until = now + self.config.lockstep_wait_s
-            resend_at = now + self.config.lockstep_resend_s
+            until = now + self.config.driver.core.lockstep_wait
+            resend_at = now + self.config.driver.core.lockstep_resend
         else:
             self._deadline += self.period
             if self._deadline < now:
@@ -247,7 +233,7 @@ class DriverNode(CommandIntake, DriverRequests, CapabilityRequests):
                 if now >= resend_at:  # the state or its command was lost: ask again (same seq)
                     self.lockstep_resent += 1
                     self.state_pub.put(self._payload_of(self.core.needed_seq()))
-                    resend_at = now + self.config.lockstep_resend_s
+                    resend_at = now + self.config.driver.core.lockstep_resend
                 remaining = min(remaining, max(0.0, resend_at - now))
             self.wake.wait(remaining)
             self.wake.clear()
@@ -277,7 +263,7 @@ class DriverNode(CommandIntake, DriverRequests, CapabilityRequests):
     def status(self) -> dict[str, Any]:
         return {
             **self.core.status(),
-            "driver": self.config.driver,
+            "driver": self.config.driver.name,
             "robot": self.config.robot,
             "pid": os.getpid(),
             "received": self.received,

@@ -100,7 +100,7 @@ class DriverRequests:
         once the look is answered), whichever of the two comes first over the network."""
         core = self.core
         at = req.get("at_seq")
-        if self.config.clock != "lockstep" or core.mode != Mode.ACTIVE or not isinstance(at, int):
+        if core.config.clock != "lockstep" or core.mode != Mode.ACTIVE or not isinstance(at, int):
             return False
         if isinstance(at, bool) or at < core.arm_seq:
             return False

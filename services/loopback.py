@@ -20,19 +20,19 @@ from collections import deque
 from typing import Any
 
 from grasp_hal.hal.messages import Mode, StateMsg, decode_command, decode_state, encode_command, encode_state
-from grasp_hal.runtime.driver_core import CoreConfig, DriverCore, default_watchdog, state_every
+from grasp_hal.runtime.driver_core import CoreConfig, CoreSettings, DriverCore
 from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
+from grasp_hal.runtime.safety import SafetyLimits
 from grasp_hal.sim_driver.driver import SimDriver
 
 
 def core_config(control_period: float = 0.002, command_latency: float = DEFAULT_COMMAND_LATENCY,
-                latency_jitter: float = 0.0, controller_rate: float | None = None) -> CoreConfig:
-    """The lockstep driver core of a stack launched with these timing options (the driver
-    node's defaults: the watchdog for the controller's rate)."""
-    every = state_every(controller_rate, control_period)
-    return CoreConfig(clock="lockstep", control_period=control_period,
-                      watchdog=default_watchdog(control_period, every), command_latency=command_latency,
-                      latency_jitter=latency_jitter, state_every=every)
+                latency_jitter: float = 0.0, controller_rate: float | None = None,
+                watchdog: float | None = None) -> CoreConfig:
+    """The lockstep driver core of a stack launched with these timing options, as the
+    driver node builds it (the watchdog, unset, the default for the controller's rate)."""
+    settings = CoreSettings(clock="lockstep", watchdog=watchdog, controller_rate=controller_rate)
+    return settings.core_config(control_period, SafetyLimits(), command_latency, latency_jitter)
 
 
 class Loopback:

@@ -141,7 +141,7 @@ def main(out: str, robot: str, connect: list[str], stop: threading.Event | None 
 
 #: The driver's settings a recording names (metadata record ``driver``).
 TIMING_FIELDS = ("clock", "control_period", "controller_period", "state_every", "command_latency", "latency_ticks",
-                 "latency_jitter", "watchdog_ms")
+                 "latency_jitter", "watchdog")
 
 
 def _record_timing(session: Any, rec: Recorder, stop: threading.Event, timeout: float = 60.0) -> None:

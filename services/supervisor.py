@@ -197,8 +197,8 @@ class Supervisor(ChildProcesses):
         only_keys(req, set(), "health")
         body: dict[str, Any] = {
             "robot": self.config.robot,
-            "driver": self.config.driver,
-            "clock": self.config.clock,
+            "driver": self.config.driver.name,
+            "clock": self.config.driver.core.clock,
             "endpoints": list(self.config.listen),
             "uptime_s": round(time.monotonic() - self._started, 3),
             "processes": {

@@ -1,25 +1,41 @@
-"""The supervisor's config, and the configs of the driver and the controller it derives from it."""
+"""The stack's config (the supervisor's), and the configs of the driver and the controller it derives from it."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
-from grasp_hal.runtime.driver_core import CLOCKS
-from grasp_hal.services.controller_config import ControllerNodeConfig
-from grasp_hal.services.driver_config import DriverNodeConfig
+from grasp_hal.runtime.settings import check_settings, setting
+from grasp_hal.services.controller_config import ControllerNodeConfig, ControllerSettings
+from grasp_hal.services.driver_config import DriverNodeConfig, DriverSettings
 from grasp_hal.services.keys import Keys
 from grasp_hal.services.zenoh_config import DEFAULT_ENDPOINT, ZenohConfig, local_endpoints
 
 
 @dataclass(frozen=True)
+class RecorderSettings:
+    """A stack's recorder (``recorder``), which `grasp-hal launch` runs beside the supervisor.
+
+    Attributes:
+        path: the MCAP file to record state, commands and events into; None: no recorder.
+    """
+
+    path: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.path is not None and (not isinstance(self.path, str) or not self.path):
+            raise ValueError(f"path: expected a file name (or null), got {self.path!r}")
+
+
+@dataclass(frozen=True)
 class SupervisorConfig:
-    """Config of the supervisor (and, through it, of its children).
+    """The stack's config: the supervisor's, and, through it, its children's (`grasp-hal
+    launch --stack-config FILE` reads it from a file, its sections as nested maps).
 
     Attributes:
         robot: robot id.
-        driver: HAL driver name; driver_config: its keyword config.
-        clock: ``realtime`` or ``lockstep``.
+        driver: the HAL driver, its loop's settings (``core``) and its limits.
+        controller: the controller's primitives.
+        recorder: the recording `grasp-hal launch` makes.
         listen: the router's endpoints (the launch endpoint).
         connect: further endpoints the router connects to (other routers).
         zenoh_config_file: JSON5 Zenoh config for every process (TLS, auth).
@@ -28,9 +44,6 @@ class SupervisorConfig:
             (`zenoh_config_file` is then the router's).
         child_mode: ``peer`` (direct driver-controller link) or ``client`` (all via the router).
         child_listen: what each peer child listens on.
-        primitives: registry of the controller (``module:ATTRIBUTE``).
-        watchdog_ms, controller_rate, lockstep_wait_s, lockstep_resend_s, force_limit_n,
-            command_latency, latency_jitter: passed to the driver (`DriverNodeConfig`).
         start_timeout_s: time for each child to come up [s].
         max_restarts: controller restarts allowed within `restart_window_s`.
         stop_timeout_s: time a child gets to exit after SIGTERM before SIGKILL [s].
@@ -40,39 +53,38 @@ class SupervisorConfig:
     """
 
     robot: str = "wam0"
-    driver: str = "sim"
-    driver_config: dict[str, Any] = field(default_factory=dict)
-    clock: str = "realtime"
+    driver: DriverSettings = field(default_factory=DriverSettings)
+    controller: ControllerSettings = field(default_factory=ControllerSettings)
+    recorder: RecorderSettings = field(default_factory=RecorderSettings)
     listen: tuple[str, ...] = (DEFAULT_ENDPOINT,)
     connect: tuple[str, ...] = ()
     zenoh_config_file: str | None = None
     child_config_files: dict[str, str] = field(default_factory=dict)
     child_mode: str = "peer"
     child_listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
-    primitives: str = "grasp_hal.control.primitives:PRIMITIVES"
-    watchdog_ms: float | None = None
-    controller_rate: float | None = None
-    lockstep_wait_s: float = 2.0
-    lockstep_resend_s: float = 0.05
-    command_latency: float | None = None
-    latency_jitter: float = 0.0
-    force_limit_n: float = 80.0
-    start_timeout_s: float = 30.0
+    start_timeout_s: float = setting(30.0, 0.1, 3600.0, "seconds")
     max_restarts: int = 5
-    restart_window_s: float = 60.0
-    stop_timeout_s: float = 5.0
-    hung_s: float = 3.0
-    log_level: str = "INFO"
+    restart_window_s: float = setting(60.0, 0.1, 86_400.0, "seconds")
+    stop_timeout_s: float = setting(5.0, 0.1, 600.0, "seconds")
+    hung_s: float = setting(3.0, 0.1, 600.0, "seconds")
+    log_level: str = setting("INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"))
     nice: int = 0
 
     def __post_init__(self) -> None:
         Keys(self.robot)
-        if self.clock not in CLOCKS:
-            raise ValueError(f"clock: {self.clock!r} is not one of {list(CLOCKS)}")
+        for name, cls in (("driver", DriverSettings), ("controller", ControllerSettings),
+                          ("recorder", RecorderSettings)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name}: expected a map of its settings, got {getattr(self, name)!r}")
         if self.child_mode not in ("peer", "client"):
             raise ValueError(f"child_mode: {self.child_mode!r} is not 'peer' or 'client'")
         if not self.listen:
             raise ValueError("listen: the supervisor needs an endpoint to listen on")
+        for name, lo, hi in (("max_restarts", 0, 1000), ("nice", -20, 19)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise ValueError(f"{name}: expected a whole number in [{lo}, {hi}], got {v!r}")
+        check_settings(self)
         ZenohConfig(
             mode="router",
             listen=self.listen,
@@ -101,32 +113,23 @@ class SupervisorConfig:
         return DriverNodeConfig(
             robot=self.robot,
             driver=self.driver,
-            driver_config=self.driver_config,
-            clock=self.clock,
-            watchdog_ms=self.watchdog_ms,
-            controller_rate=self.controller_rate,
-            lockstep_wait_s=self.lockstep_wait_s,
-            lockstep_resend_s=self.lockstep_resend_s,
-            command_latency=self.command_latency,
-            latency_jitter=self.latency_jitter,
-            force_limit_n=self.force_limit_n,
             supervised=True,
             nice=self.nice,
             zenoh=self.child_zenoh("driver"),
         )
 
     def controller_node(self) -> ControllerNodeConfig:
-        dt = float(self.driver_config.get("control_period", 0.002))
+        clock = self.driver.core.clock
         return ControllerNodeConfig(
             robot=self.robot,
-            primitives=self.primitives,
-            dt=dt,
+            primitives=self.controller.primitives,
+            dt=self.driver.control_period,
             # lockstep ticks as fast as the machine allows, and no faster: on a loaded
             # machine a tick can take long; a dead driver is still seen at once through
             # its liveliness token
-            driver_lost_ms=100.0 if self.clock == "realtime" else 2000.0,
+            driver_lost_ms=100.0 if clock == "realtime" else 2000.0,
             supervised=True,
             nice=self.nice,
-            clock=self.clock,
+            clock=clock,
             zenoh=self.child_zenoh("controller"),
         )

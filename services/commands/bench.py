@@ -17,11 +17,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.bench == "lockstep":
         result = bench_lockstep(args.object, args.seed, args.child_mode, args.nice, args.pingpong_seconds,
                                 command_latency=args.command_latency, latency_jitter=args.latency_jitter,
-                                controller_rate=args.controller_rate)
+                                controller_rate=args.controller_rate, watchdog=args.watchdog)
     else:
         result = bench_loop(args.rate, args.seconds, args.child_mode, args.nice,
                             command_latency=args.command_latency, latency_jitter=args.latency_jitter,
-                            controller_rate=args.controller_rate)
+                            controller_rate=args.controller_rate, watchdog=args.watchdog)
     print_json(result)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2), encoding="utf-8")

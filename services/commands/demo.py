@@ -43,6 +43,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         command_latency=args.command_latency,
         latency_jitter=args.latency_jitter,
         controller_rate=args.controller_rate,
+        watchdog=args.watchdog,
         as_json=args.json,
     )
 

@@ -88,17 +88,21 @@ def test_latency_rounds_up_to_whole_periods_and_bad_settings_are_refused():
 
 def test_the_real_robots_driver_takes_no_modelled_latency():
     from grasp_hal.hal.errors import ConfigurationError
-    from grasp_hal.services.driver_config import DriverNodeConfig, resolve_latency
+    from grasp_hal.runtime.driver_core import CoreSettings
+    from grasp_hal.services.driver_config import DriverNodeConfig, DriverSettings, resolve_latency
+
+    def node(name: str = "sim", **core: float) -> DriverNodeConfig:
+        return DriverNodeConfig(driver=DriverSettings(name=name, core=CoreSettings(**core)))
 
     class Real:  # a driver that runs no trials: hardware
         pass
 
-    assert resolve_latency(DriverNodeConfig(driver="barrett"), Real()) == 0.0  # type: ignore[arg-type]
+    assert resolve_latency(node("barrett"), Real()) == 0.0  # type: ignore[arg-type]
     with pytest.raises(ConfigurationError, match="latency is real"):
-        resolve_latency(DriverNodeConfig(driver="barrett", command_latency=0.002), Real())  # type: ignore[arg-type]
+        resolve_latency(node("barrett", command_latency=0.002), Real())  # type: ignore[arg-type]
     d = SimDriver()
-    assert resolve_latency(DriverNodeConfig(), d) == DEFAULT_COMMAND_LATENCY
-    assert resolve_latency(DriverNodeConfig(command_latency=0.0), d) == 0.0
+    assert resolve_latency(node(), d) == DEFAULT_COMMAND_LATENCY
+    assert resolve_latency(node(command_latency=0.0), d) == 0.0
 
 
 @pytest.mark.parametrize("jitter", [0.0, 0.1])

@@ -32,7 +32,7 @@ def stack(tmp_path_factory):
 def test_the_driver_publishes_every_fifth_state_and_watches_for_the_slower_controller(stack):
     st = stack.client().driver_status()
     assert st["state_every"] == 5 and st["controller_period"] == pytest.approx(0.01)
-    assert st["watchdog_ms"] == pytest.approx(18.0)  # 10 ms + the four periods between commands
+    assert st["watchdog"] == pytest.approx(0.018)  # 10 ms + the four periods between commands
 
 
 def test_a_joint_step_settles_on_every_joint_with_the_controller_at_100_hz(stack):

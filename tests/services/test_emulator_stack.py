@@ -58,11 +58,10 @@ def test_a_real_bus_refuses_the_simulators_requests_naming_the_bus(tmp_path: Pat
     ep = f"tcp/127.0.0.1:{free_port()}"
     channel = f"wam-test-{uuid.uuid4().hex[:8]}"
     config = {
-        "driver": "barrett",
         # replies come from the emulator's thread, not in lockstep: on a loaded machine
         # allow them the whole period and the pucks 5 s of silence
-        "driver_config": {"can_backend": "virtual", "can_interface": channel, "reply_timeout": 0.002,
-                          "max_silence": 5.0},
+        "driver": {"name": "barrett", "config": {"can_backend": "virtual", "can_interface": channel,
+                                                 "reply_timeout": 0.002, "max_silence": 5.0}},
         "zenoh": {"mode": "peer", "listen": [ep], "connect": []},
     }
     err = tmp_path / "driver.stderr"

@@ -6,8 +6,9 @@ import json
 
 import pytest
 
+from grasp_hal.runtime.driver_core import CoreSettings
 from grasp_hal.services.configs import ConfigError, from_dict, to_dict
-from grasp_hal.services.driver_config import DriverNodeConfig
+from grasp_hal.services.driver_config import DriverNodeConfig, DriverSettings
 from grasp_hal.services.keys import KeyExprError, Keys
 from grasp_hal.services.supervisor_config import SupervisorConfig
 from grasp_hal.services.zenoh_config import ZenohConfig, ZenohConfigError, local_endpoints
@@ -45,16 +46,17 @@ def test_zenoh_config_turns_multicast_off_and_sets_the_endpoints():
 
 
 def test_process_configs_round_trip_and_name_bad_fields():
-    sup = SupervisorConfig(listen=("tcp/127.0.0.1:9000",), clock="lockstep")
+    sup = SupervisorConfig(listen=("tcp/127.0.0.1:9000",),
+                           driver=DriverSettings(core=CoreSettings(clock="lockstep")))
     drv = sup.driver_node()
-    assert drv.supervised and drv.zenoh.mode == "peer"
+    assert drv.supervised and drv.zenoh.mode == "peer" and drv.driver.core.clock == "lockstep"
     assert drv.zenoh.connect == ("tcp/127.0.0.1:9000",)
-    assert from_dict(DriverNodeConfig, json.loads(json.dumps(to_dict(drv))), "driver") == drv
+    assert to_dict(from_dict(DriverNodeConfig, json.loads(json.dumps(to_dict(drv))), "driver")) == to_dict(drv)
     with pytest.raises(ConfigError, match=r"driver: unknown field\(s\) \['colour'\]"):
         from_dict(DriverNodeConfig, {"colour": "red"}, "driver")
     with pytest.raises(
-        ConfigError, match=r"clock: 'fast' is not one of \['realtime', 'lockstep'\]"
+        ConfigError, match=r"^driver.driver.core.clock: 'fast' is not one of \['realtime', 'lockstep'\]"
     ):
-        from_dict(DriverNodeConfig, {"clock": "fast"}, "driver")
-    with pytest.raises(ConfigError, match=r"watchdog_ms: expected a number in \[1.0, 10000.0\]"):
-        from_dict(DriverNodeConfig, {"watchdog_ms": 0}, "driver")
+        from_dict(DriverNodeConfig, {"driver": {"core": {"clock": "fast"}}}, "driver")
+    with pytest.raises(ConfigError, match=r"^driver.driver.core.watchdog: expected seconds in \[0.002, 1\]"):
+        from_dict(DriverNodeConfig, {"driver": {"core": {"watchdog": 0}}}, "driver")

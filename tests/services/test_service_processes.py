@@ -16,7 +16,7 @@ from grasp_hal.hal.driver import DRIVERS, register_driver
 from grasp_hal.hal.errors import ConfigurationError
 from grasp_hal.hal.messages import Mode
 from grasp_hal.services.client import ServiceError
-from grasp_hal.services.driver_config import DriverNodeConfig, build_driver
+from grasp_hal.services.driver_config import DriverNodeConfig, DriverSettings, build_driver
 from grasp_hal.services.zenoh_config import free_port
 
 
@@ -82,13 +82,13 @@ def test_a_driver_module_that_cannot_be_imported_gives_a_clear_error():
         with pytest.raises(
             ConfigurationError, match=r"driver 'ghost': its module cannot be imported"
         ):
-            build_driver(DriverNodeConfig(driver="ghost"))
+            build_driver(DriverNodeConfig(driver=DriverSettings(name="ghost")))
     finally:
         DRIVERS.pop("ghost")
     with pytest.raises(
         ConfigurationError, match=r"unknown driver 'nope'; available: \['barrett', 'sim'"
     ):
-        build_driver(DriverNodeConfig(driver="nope"))
+        build_driver(DriverNodeConfig(driver=DriverSettings(name="nope")))
 
 
 def test_sigterm_stops_every_process(fresh_stack):

@@ -115,11 +115,12 @@ def test_a_finger_out_of_the_strain_range_stops_closing_but_may_open():
 
 
 def test_safety_limits_are_checked():
-    with pytest.raises(
-        ValueError, match=r"safety.force_limit: expected a finite number >= 0, got nan"
-    ):
+    with pytest.raises(ValueError, match=r"^force_limit: expected newtons in \[1, 10000\], got nan"):
         SafetyLimits(force_limit=math.nan)
-    with pytest.raises(ValueError, match=r"safety.strain_range"):
+    with pytest.raises(ValueError, match=r"^max_damping: expected 7 gains \[N m s/rad\] each in \[0, \[100, "):
+        SafetyLimits(max_damping=[200.0] * 7)
+    assert SafetyLimits(max_damping=[1.0] * 7).max_damping.tolist() == [1.0] * 7
+    with pytest.raises(ValueError, match=r"^strain_range"):
         SafetyLimits(strain_range=(3000, 2000))
 
 
