@@ -152,7 +152,7 @@ def add_latency_arguments(p: Any) -> None:
                         "0 reproduces a loop without latency, for comparison only)")
     p.add_argument("--latency-jitter", type=float, default=0.0, metavar="P",
                    help="sim: probability that a command acts one period later still, drawn from the "
-                        "trial's seed (default %(default)s)")
+                        "trial's seed (default 0)")
 
 
 #: The timing flags' fields of ``driver.core`` (`add_latency_arguments`).
