@@ -47,6 +47,10 @@ CLOCKS = ("realtime", "lockstep")
 #: The watchdog at the WAM's 500 Hz, with the controller at the same rate [s]: five
 #: periods, twice the worst state -> command latency `grasp-hal bench loop` measures.
 WATCHDOG = 0.010
+#: On the realtime clock, how long an arm waits for its first command [s]: until it
+#: comes nothing is commanded (the HAL driver's own hold, or the hold servo, holds the
+#: arm), and a controller's first step of a goal may take tens of milliseconds.
+FIRST_COMMAND_TIMEOUT = 0.5
 
 
 def state_every(controller_rate: float | None, period: float) -> int:
@@ -618,6 +622,8 @@ class DriverCore:
     def _watchdog_expired(self, now: float) -> bool:
         if self.config.clock == "lockstep":
             return self._ticks_without > self.config.watchdog_ticks
+        if self.cmd_seq < self.arm_seq:  # no command since the arm yet
+            return now - self._fresh_at > max(self.config.watchdog, FIRST_COMMAND_TIMEOUT)
         return now - self._fresh_at > self.config.watchdog
 
     def _command_hand(self, hand_cmd: HandCommand) -> None:

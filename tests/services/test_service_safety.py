@@ -175,10 +175,27 @@ def test_lockstep_watchdog_counts_ticks_and_holds_until_rearmed(core):
 def test_realtime_watchdog_uses_the_wall_clock(core):
     core.config = CoreConfig(clock="realtime", control_period=0.002, watchdog=0.010)
     core.arm(now=1.0)
-    s = core.tick(None, 1.005)
+    s = core.tick(None, 1.001)
+    s = core.tick(command(s.seq), 1.002)  # the first command (no latency modelled here)
+    s = core.tick(None, 1.004)
+    assert s.mode == Mode.ACTIVE and core.count.applied == 1
+    s = core.tick(None, 1.010)
     assert s.mode == Mode.ACTIVE
-    s = core.tick(None, 1.012)
+    s = core.tick(None, 1.014)
     assert s.mode == Mode.HOLD and s.reason == "watchdog: no command for 12 ms"
+
+
+def test_realtime_an_arm_waits_longer_for_its_first_command(core):
+    """Until the first command nothing is commanded (the driver's own hold holds the arm),
+    and a controller's first step of a goal may take tens of milliseconds."""
+    from grasp_hal.runtime.driver_core import FIRST_COMMAND_TIMEOUT
+
+    core.config = CoreConfig(clock="realtime", control_period=0.002, watchdog=0.010)
+    core.arm(now=1.0)
+    s = core.tick(None, 1.05)
+    assert s.mode == Mode.ACTIVE and core.driver.lifecycle is Lifecycle.INACTIVE
+    s = core.tick(None, 1.0 + FIRST_COMMAND_TIMEOUT + 0.002)
+    assert s.mode == Mode.HOLD and s.reason.startswith("watchdog: no command for 50")
 
 
 def test_estop_latches_and_needs_a_release(core):
