@@ -141,7 +141,10 @@ def test_bad_damping_fields_are_refused_by_the_decoder():
 
 def test_a_rearm_does_not_replay_the_stored_damped_command(core):
     """HOLD, then arm: nothing is refreshed until a command of the new period arrives
-    (the sim's brake holds the arm meanwhile)."""
+    (with the hold servo off, the sim's brake holds the arm meanwhile)."""
+    import dataclasses
+
+    core.config = dataclasses.replace(core.config, hold_servo=False)
     s = _armed(core)
     kd = np.full(7, 2.0)
     core.tick(CommandMsg(seq=s.seq, arm=ArmCommand(tau=np.full(7, 0.5)), hand=_hand(), damping=kd,
@@ -155,3 +158,21 @@ def test_a_rearm_does_not_replay_the_stored_damped_command(core):
         s = core.tick(None, 0.0)
         assert s.mode == Mode.ACTIVE
     np.testing.assert_array_equal(core.driver.arm.tau_cmd, before)  # not driven by the old command
+
+
+def test_a_rearm_from_the_hold_servo_keeps_holding_not_the_stored_command(core):
+    """HOLD by the joint servo, then arm: the hold servo carries the arm until a command
+    of the new period arrives; the stored damped command is never replayed."""
+    s = _armed(core)
+    kd = np.full(7, 2.0)
+    core.tick(CommandMsg(seq=s.seq, arm=ArmCommand(tau=np.full(7, 0.5)), hand=_hand(), damping=kd,
+                         dq_ref=s.robot.arm.dq), 0.0)
+    core.hold("test")
+    s = core.tick(None, 0.0)
+    assert s.mode == Mode.HOLD and core.holding
+    core.arm(now=0.0)
+    for _ in range(3):
+        s = core.tick(None, 0.0)
+        assert s.mode == Mode.ACTIVE
+    assert core._last_arm is None and core.servo.active  # the hold's reference, not the old command
+    assert not core.servo._ref.dq.any() and not core.servo._ref.ddq.any()
