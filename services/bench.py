@@ -39,7 +39,7 @@ import threading
 import time
 from typing import Any
 
-from grasp_hal.runtime.driver_core import CoreSettings, state_every
+from grasp_hal.runtime.core_config import CoreSettings, state_every
 from grasp_hal.services.stats import summarize
 from grasp_hal.services.zenoh_config import ZenohConfig, free_port, open_session
 

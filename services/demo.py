@@ -9,7 +9,7 @@ import time
 from typing import Any
 
 from grasp_hal.hal.strain import STRAIN_LIMIT
-from grasp_hal.runtime.driver_core import CoreSettings
+from grasp_hal.runtime.core_config import CoreSettings
 from grasp_hal.services.child_processes import StartError
 from grasp_hal.services.client import Client, ServiceError
 from grasp_hal.services.driver_config import DriverSettings

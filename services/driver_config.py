@@ -9,7 +9,7 @@ from typing import Any
 from grasp_hal.hal.driver import CONTROL_PERIOD, Driver, create_driver
 from grasp_hal.hal.errors import ConfigurationError
 from grasp_hal.hal.simulation import SimulatedTrials
-from grasp_hal.runtime.driver_core import CoreSettings
+from grasp_hal.runtime.core_config import CoreSettings
 from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
 from grasp_hal.runtime.safety import SafetyLimits
 from grasp_hal.runtime.settings import check_settings, setting

@@ -20,7 +20,8 @@ from collections import deque
 from typing import Any
 
 from grasp_hal.hal.messages import Mode, StateMsg, decode_command, decode_state, encode_command, encode_state
-from grasp_hal.runtime.driver_core import CoreConfig, CoreSettings, DriverCore
+from grasp_hal.runtime.core_config import CoreConfig, CoreSettings
+from grasp_hal.runtime.driver_core import DriverCore
 from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
 from grasp_hal.runtime.safety import SafetyLimits
 from grasp_hal.sim_driver.driver import SimDriver

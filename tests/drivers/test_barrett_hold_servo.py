@@ -14,7 +14,8 @@ from grasp_hal.hal.arm import ArmCommand
 from grasp_hal.hal.driver import Lifecycle, create_driver
 from grasp_hal.hal.hand import HandCommand
 from grasp_hal.hal.messages import CommandMsg, Mode
-from grasp_hal.runtime.driver_core import CoreConfig, DriverCore
+from grasp_hal.runtime.core_config import CoreConfig
+from grasp_hal.runtime.driver_core import DriverCore
 from grasp_hal.sim_driver.wam_emulator.pucks import SafetyMode
 
 

@@ -17,7 +17,8 @@ from grasp_hal.hal.errors import MessageError
 from grasp_hal.hal.hand import HandCommand
 from grasp_hal.hal.messages import CommandMsg, JointReference, Mode, decode_command, encode_command
 from grasp_hal.robot_model.dynamics import RobotModel
-from grasp_hal.runtime.driver_core import DriverCore, state_every
+from grasp_hal.runtime.core_config import state_every
+from grasp_hal.runtime.driver_core import DriverCore
 from grasp_hal.runtime.joint_servo import JointServo
 from grasp_hal.services.loopback import core_config
 from grasp_hal.sim_driver.driver import SimDriver

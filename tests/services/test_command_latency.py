@@ -13,7 +13,8 @@ from grasp_hal.hal.arm import ArmCommand
 from grasp_hal.hal.driver import create_driver
 from grasp_hal.hal.hand import HandCommand, HandMode
 from grasp_hal.hal.messages import CommandMsg, Mode
-from grasp_hal.runtime.driver_core import CoreConfig, DriverCore
+from grasp_hal.runtime.core_config import CoreConfig
+from grasp_hal.runtime.driver_core import DriverCore
 from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY, CommandDelays, latency_ticks
 from grasp_hal.services.loopback import Loopback
 from grasp_hal.sim_driver.driver import SimDriver
@@ -88,7 +89,7 @@ def test_latency_rounds_up_to_whole_periods_and_bad_settings_are_refused():
 
 def test_the_real_robots_driver_takes_no_modelled_latency():
     from grasp_hal.hal.errors import ConfigurationError
-    from grasp_hal.runtime.driver_core import CoreSettings
+    from grasp_hal.runtime.core_config import CoreSettings
     from grasp_hal.services.driver_config import DriverNodeConfig, DriverSettings, resolve_latency
 
     def node(name: str = "sim", **core: float) -> DriverNodeConfig:

@@ -23,7 +23,8 @@ from grasp_hal.hal.driver import create_driver
 from grasp_hal.hal.errors import MessageError
 from grasp_hal.hal.hand import HandCommand, HandMode
 from grasp_hal.hal.messages import CommandMsg, Mode, decode_command, decode_state, encode_command, encode_state, unpack
-from grasp_hal.runtime.driver_core import CoreConfig, DriverCore
+from grasp_hal.runtime.core_config import CoreConfig
+from grasp_hal.runtime.driver_core import DriverCore
 
 CLOSE = ("hand", {"inner": [1.6, 1.6, 1.6], "spread": 0.0, "speed": 2.0})
 MOVE = ("move", {"pos": [0.5, 0.1, -0.05], "speed": 0.2})

@@ -15,7 +15,7 @@ from _service_stack import launch
 from grasp_hal.control.engine import Engine
 from grasp_hal.evaluation.trials import trial_seed
 from grasp_hal.hal.messages import decode_state
-from grasp_hal.runtime.driver_core import CoreConfig
+from grasp_hal.runtime.core_config import CoreConfig
 from grasp_hal.runtime.latency import DEFAULT_COMMAND_LATENCY
 from grasp_hal.services.loopback import Loopback
 from grasp_hal.sim_driver.driver import SimDriver

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from grasp_hal.runtime.driver_core import CoreSettings
+from grasp_hal.runtime.core_config import CoreSettings
 from grasp_hal.services.configs import ConfigError, from_dict, to_dict
 from grasp_hal.services.driver_config import DriverNodeConfig, DriverSettings
 from grasp_hal.services.keys import KeyExprError, Keys

@@ -13,7 +13,8 @@ from grasp_hal.hal.force_torque import Wrench
 from grasp_hal.hal.hand import HandCommand, HandMode, HandState
 from grasp_hal.hal.messages import CommandMsg, Mode
 from grasp_hal.hal.strain import StrainReading
-from grasp_hal.runtime.driver_core import CoreConfig, DriverCore
+from grasp_hal.runtime.core_config import CoreConfig
+from grasp_hal.runtime.driver_core import DriverCore
 from grasp_hal.runtime.safety import (
     SafetyLimits,
     arm_violation,
@@ -188,7 +189,7 @@ def test_realtime_watchdog_uses_the_wall_clock(core):
 def test_realtime_an_arm_waits_longer_for_its_first_command(core):
     """Until the first command nothing is commanded (the driver's own hold holds the arm),
     and a controller's first step of a goal may take tens of milliseconds."""
-    from grasp_hal.runtime.driver_core import FIRST_COMMAND_TIMEOUT
+    from grasp_hal.runtime.core_config import FIRST_COMMAND_TIMEOUT
 
     core.config = CoreConfig(clock="realtime", control_period=0.002, watchdog=0.010)
     core.arm(now=1.0)

@@ -13,7 +13,8 @@ from grasp_hal.control.engine import Engine
 from grasp_hal.control.perception import parse_perception
 from grasp_hal.evaluation.trials import trial_seed
 from grasp_hal.hal.messages import decode_command, decode_state, encode_command, encode_state
-from grasp_hal.runtime.driver_core import CoreConfig, DriverCore
+from grasp_hal.runtime.core_config import CoreConfig
+from grasp_hal.runtime.driver_core import DriverCore
 from grasp_hal.sim_driver.driver import SimDriver
 
 
