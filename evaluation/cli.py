@@ -111,7 +111,7 @@ def parse_error(args: argparse.Namespace) -> dict[str, Any]:
     err.setdefault("model", args.perceive)
     if args.surface_tilt_error:
         err["surface_tilt_deg"] = [0.0, float(args.surface_tilt_error)]
-    from grasp_hal.sim_driver.driver import PerceptionError
+    from grasp_hal.sim_driver.perception_model import PerceptionError
 
     try:  # refused here, not at every trial's reset once the robots are up
         PerceptionError.from_dict(err)

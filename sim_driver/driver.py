@@ -4,13 +4,14 @@ Like Drake's hardware station, it gives a controller only what the real robot
 gives (joint states, hand state, raw strain counts, the wrist F/T with the
 hand's weight in it). The world (object pose, contacts) stays in here; the
 sim-only `reset_trial` hands out a *perceived* object pose with the error of a
-real perception system, and the true pose only for scoring.
+real perception system, and the true pose only for scoring. Its models are
+modules of their own: `perception_model` (the perceived scene), `sensor_model`
+(noise, quantisation, faults) and `object_state` (the object's truth).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import mujoco
@@ -22,32 +23,20 @@ from grasp_hal.hal.driver import Driver, Lifecycle, RobotState
 from grasp_hal.hal.errors import ConfigurationError
 from grasp_hal.hal.force_torque import Wrench
 from grasp_hal.hal.hand import HandState
-from grasp_hal.hal.strain import RAW_MAX, RAW_MIN, RAW_UNLOADED, StrainReading
-from grasp_hal.robot_model.description import BASE_HEIGHT
+from grasp_hal.hal.strain import RAW_MAX, RAW_MIN, StrainReading
 from grasp_hal.robot_model.mjcf import FINGERS, INNER_KP
 from grasp_hal.sim_driver.devices import SimArm, SimForceTorque, SimHand, SimStrain
 from grasp_hal.sim_driver.hand_model import HandModel
+from grasp_hal.sim_driver.object_state import ObjectState
 from grasp_hal.sim_driver.objects import ObjectSpec, get_object
-from grasp_hal.sim_driver.scene import OBJECT_BODY, PAYLOAD_WELD, TableConfig, check_obstacles, scene_mjcf
+from grasp_hal.sim_driver.perception_model import PerceptionError, perceived_scene
+from grasp_hal.sim_driver.scene import OBJECT_BODY, ROBOT_BASE, TableConfig, check_obstacles, scene_mjcf
+from grasp_hal.sim_driver.sensor_model import SensorModel
 
 #: Hand above the middle of the table, palm down, 0.25 m above its top [rad].
 READY_Q = np.array([0.0, 0.7481, 0.0, 2.052, 0.0, 0.3415, 0.0])
 #: Fingers in a loose cup, spread for a tripod.
 READY_HAND = (0.7, 0.7, 0.7, math.radians(60))
-ROBOT_BASE = (0.0, 0.0, BASE_HEIGHT)
-
-#: Strain gauge scale: the rated +-1 N m over the 12-bit range; each finger's
-#: gauge differs a little, as real ones do (calibration is per finger).
-STRAIN_COUNTS_PER_NM = (1900.0, 1750.0, 2050.0)
-STRAIN_NONLINEARITY = 0.08  # relative gain change per N m
-#: The F/T puck's signed 16-bit range: force in 1/256 N, torque in 1/4096 N m.
-_FT_LO = np.array([-128.0] * 3 + [-8.0] * 3)
-_FT_HI = np.array([127.996] * 3 + [7.9998] * 3)
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a.setflags(write=False)
-    return a
 
 
 def _index(idx: np.ndarray) -> slice | np.ndarray:
@@ -62,104 +51,7 @@ def _index(idx: np.ndarray) -> slice | np.ndarray:
 _isfinite = math.isfinite
 
 
-@dataclass
-class Sensed:
-    q: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    dq: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    tau: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    inner: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    outer: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    spread: float = 0.0
-    strain: np.ndarray = field(default_factory=lambda: np.full(3, RAW_UNLOADED))
-    ft: np.ndarray = field(default_factory=lambda: np.zeros(6))
-
-
-#: What the perceived scene gives of the object (PerceptionError.model): "parts", each
-#: part's shape and position with the shape error (and its mass unless mass_known is
-#: false); "box", only the oriented
-#: bounding box; "exact", the simulator's own model (every part's exact size, mass and
-#: friction, a horizontal position error, the surface from the object's axes), the model
-#: of the runs recorded before the imperfect one, kept for comparison.
-PERCEPTION_MODELS = ("parts", "box", "exact")
-
-
-@dataclass(frozen=True)
-class PerceptionError:
-    """Ranges of the perception error drawn at each reset (magnitudes, uniform), and what
-    the perceived object model holds."""
-
-    position_m: tuple[float, float] = (0.01, 0.02)
-    orientation_deg: tuple[float, float] = (5.0, 10.0)
-    #: the support surface's perceived height off by this much, either sign [m]
-    surface_height_m: tuple[float, float] = (0.0, 0.005)
-    #: the perceived surface normal (the table's; in the "exact" model the perceived
-    #: object's up axis, already off by the orientation error) turned by this much more
-    #: about a random axis across it [deg]
-    surface_tilt_deg: tuple[float, float] = (0.0, 0.0)
-    #: each perceived part's sizes and position coordinates off by up to this, either
-    #: sign, uniform [m] (a depth camera's shape fit: millimetres)
-    shape_m: float = 0.002
-    #: the perceived parts carry their masses, as an object catalogue gives them (YCB
-    #: publishes each object's); False: no mass, the wrist weighs the payload once lifted
-    #: and the centre of mass is taken at the centre of the parts' volume
-    mass_known: bool = True
-    model: str = "parts"
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any] | None) -> PerceptionError:
-        if d is None:
-            return cls()
-        if not isinstance(d, dict):
-            raise ValueError("perception_error: expected a map")
-        allowed = {"position_m", "orientation_deg", "surface_height_m", "surface_tilt_deg", "shape_m",
-                   "mass_known", "model"}
-        unknown = set(d) - allowed
-        if unknown:
-            raise ValueError(f"perception_error: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
-        out: dict[str, Any] = {}
-        limits = {"position_m": 0.1, "orientation_deg": 45.0, "surface_height_m": 0.05, "surface_tilt_deg": 20.0}
-        for k, v in d.items():
-            if k == "shape_m":
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 0.02:
-                    raise ValueError(f"perception_error.shape_m: expected a number in 0..0.02 [m], got {v!r}")
-                out[k] = float(v)
-                continue
-            if k == "mass_known":
-                if not isinstance(v, bool):
-                    raise ValueError(f"perception_error.mass_known: expected true or false, got {v!r}")
-                out[k] = v
-                continue
-            if k == "model":
-                if v not in PERCEPTION_MODELS:
-                    raise ValueError(f"perception_error.model: {v!r}; allowed: {list(PERCEPTION_MODELS)}")
-                out[k] = v
-                continue
-            if (not isinstance(v, (list, tuple)) or len(v) != 2
-                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                               and math.isfinite(x) for x in v)):
-                raise ValueError(f"perception_error.{k}: expected [lo, hi], two finite numbers")
-            lo, hi = float(v[0]), float(v[1])
-            if not 0 <= lo <= hi <= limits[k]:
-                raise ValueError(f"perception_error.{k}: need 0 <= lo <= hi <= {limits[k]}, got {v}")
-            out[k] = (lo, hi)
-        if out.get("model") == "exact" and out.get("shape_m", 0.0) > 0:
-            raise ValueError("perception_error.shape_m: the \"exact\" model has no shape error (give 0)")
-        if out.get("model") == "exact" and out.get("mass_known") is False:
-            raise ValueError("perception_error.mass_known: the \"exact\" model has the masses (give true or omit it)")
-        if out.get("model") == "exact":  # the earlier model's defaults: no shape or surface error
-            out.setdefault("shape_m", 0.0)
-            out.setdefault("mass_known", True)
-            out.setdefault("surface_height_m", (0.0, 0.0))
-        return cls(**out)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The map `from_dict` reads back."""
-        return {"position_m": list(self.position_m), "orientation_deg": list(self.orientation_deg),
-                "surface_height_m": list(self.surface_height_m), "surface_tilt_deg": list(self.surface_tilt_deg),
-                "shape_m": self.shape_m, "mass_known": self.mass_known, "model": self.model}
-
-
-class SimDriver(Driver):
+class SimDriver(SensorModel, ObjectState, Driver):
     """MuJoCo simulation of the WAM 7-DOF, BH8-280, strain gauges and wrist F/T.
 
     Args:
@@ -217,12 +109,7 @@ class SimDriver(Driver):
             self.obstacles = check_obstacles(obstacles)
         except (ValueError, TypeError) as exc:
             raise ConfigurationError(f"sim driver: {exc}") from None
-        self.strain_noise = float(strain_noise)
-        self.ft_noise = (float(ft_noise[0]), float(ft_noise[1]))
-        self._noise_scale = np.array([self.strain_noise] * 3 + [self.ft_noise[0]] * 3 + [self.ft_noise[1]] * 3)
-        self._strain_gain = np.array(STRAIN_COUNTS_PER_NM)
-        self._ft_quantum = np.array([256.0] * 3 + [4096.0] * 3)
-        self.sensed = Sensed()
+        self._init_sensors(strain_noise, ft_noise)
         self.hand_model = HandModel()
         self.clamped = 0
         self.faults: dict[str, Any] = {}
@@ -368,111 +255,6 @@ class SimDriver(Driver):
         if self.video is not None:
             self.video.maybe_frame(d)
 
-    #: the object's clearance over the table is sampled every this many periods (20 ms
-    #: at the WAM's 2 ms: a lift at 0.1 m/s rises 2 mm between samples)
-    TRUTH_EVERY = 10
-    #: the clearance at which the object counts as lifted clear (trials.LIFT_CLEARANCE_M)
-    CLEAR_M = 0.03
-
-    def _track_truth(self) -> None:
-        """Sample the object's lowest point over the table (scoring only): the highest
-        clearance of the trial and, the first time it is clear, where it was under the palm."""
-        t = self.truth
-        assert t is not None
-        t["_tick"] += 1
-        if t["_tick"] % self.TRUTH_EVERY:
-            return
-        clear = self._clearance()
-        p = self._qpos[self._obj_qadr:self._obj_qadr + 3]
-        if clear > t["max_clearance_m"]:
-            t["max_clearance_m"] = clear
-        if clear >= self.CLEAR_M and t["liftoff_offset"] is None:
-            palm = self.data.site_xpos[self.model.site("hand/palm").id]
-            t["liftoff_offset"] = [float(p[0] - palm[0]), float(p[1] - palm[1])]
-
-    def _clearance(self) -> float:
-        """The object's lowest point over the table top under it [m] (truth)."""
-        qa = self._obj_qadr
-        p = self._qpos[qa:qa + 3]
-        return float(p[2] + self.object_spec.lowest_point_z(self._qpos[qa + 3:qa + 7])
-                     - self.table.height_at(float(p[0]), float(p[1])))
-
-    def trial_truth(self) -> dict[str, Any]:
-        """The trial's truth for scoring, never the controller's: the object's highest
-        clearance over the table so far [m] (sampled every TRUTH_EVERY periods), the
-        object's horizontal offset from the palm when it first rose CLEAR_M clear (None
-        before), its clearance, speed [m/s] and spin [rad/s] now, and the looks taken.
-        Empty before any trial."""
-        if self.truth is None or self._obj_qadr is None:
-            return {}
-        va = self._obj_vadr
-        v = self._qvel[va:va + 6]
-        return {"max_clearance_m": max(self.truth["max_clearance_m"], self._clearance()),
-                "liftoff_offset": self.truth["liftoff_offset"], "clearance_m": self._clearance(),
-                "speed_mps": float(np.linalg.norm(v[:3])), "spin_radps": float(np.linalg.norm(v[3:6])),
-                "looks": self._looks}
-
-    def _sense(self) -> None:
-        """Read the sensors after a step. Every array stored in `sensed` is new and
-        read-only (never changed afterwards), so the HAL values take it without a copy."""
-        s = self.sensed
-        qpos = self._qpos
-        s.q = _frozen(qpos[self._arm_qsl].copy())
-        s.dq = _frozen(self._qvel[self._arm_vsl].copy())
-        s.tau = _frozen(self._actuator_force[self._arm_asl].copy())
-        s.inner = _frozen(qpos[self._inner_q])  # fancy indexing copies
-        s.outer = _frozen(qpos[self._distal_q])
-        s.spread = float(qpos[self._spread_q0])
-        sd = self._sensordata
-        # one draw for the three strain and the six F/T noises: the same numbers, in
-        # the same order, as three scalar draws and two of three (numpy's normal(0, s)
-        # is 0 + s * standard_normal(), the ziggurat draw)
-        noise = self._noise_scale * self.rng.standard_normal(9)
-        noise += 0.0
-        ft = sd[self._ft_sl] + noise[3:]  # a new array (the sum)
-        # strain: torque through each distal joint, on the joint's axis (-y of the
-        # site). The gauge is mounted so that a fingertip pressed onto a surface
-        # (the load that closes the distal link against its servo) reads higher, as
-        # in the paper's Fig. 9; a grasp contact on the pad (pushing it open) reads lower.
-        faults = self.faults
-        tau_l = sd.tolist()
-        tau_l = [tau_l[i] for i in self._strain_il]
-        if not faults and all(map(_isfinite, tau_l)):
-            # the usual case on plain floats: numpy's elementwise operations below one by
-            # one, in its order; round() is np.rint for a finite number (half to even),
-            # and the counts are clipped as np.clip clips them
-            n_l = noise.tolist()
-            counts = [min(max(round(RAW_UNLOADED + (g * (1 + STRAIN_NONLINEARITY * abs(t))) * t + n), RAW_MIN),
-                          RAW_MAX) for g, t, n in zip(self._strain_gain_l, tau_l, n_l, strict=False)]
-            s.strain = _frozen(np.array(counts, dtype=np.float64))
-            self._finish_ft(ft)
-            return
-        tau = sd[self._strain_idx]
-        gain = self._strain_gain * (1 + STRAIN_NONLINEARITY * np.abs(tau))
-        strain = RAW_UNLOADED + gain * tau + noise[:3]
-        self._quantize_ft(ft)
-        self._apply_sensor_faults(strain, ft)
-        # np.clip's counts (the clip bounds are integers; a -0.0 would read 0 either way)
-        np.rint(strain, out=strain)
-        s.strain = _frozen(np.minimum(np.maximum(strain, RAW_MIN, out=strain), RAW_MAX, out=strain))
-        s.ft = _frozen(ft)
-        self.ft.history.append(ft)
-
-    def _quantize_ft(self, ft: np.ndarray) -> None:
-        """The puck's wire format, in place: 1/256 N and 1/4096 N m, signed 16 bit
-        (np.round is np.rint)."""
-        q = self._ft_quantum
-        ft *= q
-        np.rint(ft, out=ft)
-        ft /= q
-        np.minimum(np.maximum(ft, _FT_LO, out=ft), _FT_HI, out=ft)
-
-    def _finish_ft(self, ft: np.ndarray) -> None:
-        """The F/T reading quantised and stored (no sensor fault injected)."""
-        self._quantize_ft(ft)
-        self.sensed.ft = _frozen(ft)
-        self.ft.history.append(ft)
-
     def read(self) -> RobotState:
         """`Driver.read`, the HAL values built once, unchecked again: the sensed arrays
         are new, read-only and (checked here, in one pass) finite. Anything else (a
@@ -510,19 +292,6 @@ class SimDriver(Driver):
             ft=Wrench.trusted(force=force, torque=torque),
         )
 
-    def _apply_sensor_faults(self, strain: np.ndarray, ft: np.ndarray) -> None:
-        f = self.faults
-        if not f:
-            return
-        if "strain_saturated" in f:
-            strain[f["strain_saturated"]] = RAW_MAX
-        if "strain_frozen" in f:
-            strain[:] = self.sensed.strain
-        if "ft_frozen" in f:
-            ft[:] = self.sensed.ft
-        if "ft_nan" in f:
-            ft[:] = np.nan
-
     def start_video(self, path: str, fps: int = 30) -> None:
         """Render the scene offscreen into `path` (MP4) from now on."""
         from grasp_hal.sim_driver.video import VideoRecorder
@@ -538,62 +307,7 @@ class SimDriver(Driver):
         self.video = None
         return n
 
-    def inject_fault(self, name: str, value: Any = True) -> None:
-        """Fault injection for reliability tests: strain_saturated (finger index),
-        strain_frozen, ft_frozen, ft_nan, finger_stuck (finger index); None clears."""
-        allowed = {"strain_saturated", "strain_frozen", "ft_frozen", "ft_nan", "finger_stuck"}
-        if name not in allowed:
-            raise ValueError(f"fault: unknown {name!r}; allowed: {sorted(allowed)}")
-        if value is None:
-            self.faults.pop(name, None)
-        else:
-            self.faults[name] = value
-
     # --------------------------------------------------------- trials (sim only)
-
-    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """True object pose (position, quaternion wxyz) in the robot base frame. For scoring only."""
-        if self._obj_qadr is None:
-            raise ConfigurationError("sim driver: no object in the scene")
-        qa = self._obj_qadr
-        return self.data.qpos[qa:qa + 3] - np.array(ROBOT_BASE), self.data.qpos[qa + 3:qa + 7].copy()
-
-    def attach_object_to_hand(self, gap: float = 0.02) -> None:
-        """Sim only: put the object just below the palm (its top `gap` [m] from the
-        palm surface, its z axis against the approach direction, as if lying on a
-        table under the hand) and weld it to ``hand/base`` there."""
-        if self._obj_qadr is None:
-            raise ConfigurationError("sim driver: no object in the scene")
-        m, d = self.model, self.data
-        palm = m.site("hand/palm").id
-        rp = d.site_xmat[palm].reshape(3, 3)
-        r_obj = rp @ np.diag([1.0, -1.0, -1.0])  # turned about the palm's x: object z = -approach
-        top = float(self.object_spec.bounding_box()[1][2])
-        p_obj = d.site_xpos[palm] + rp[:, 2] * (gap + top)
-        q_obj = np.zeros(4)
-        mujoco.mju_mat2Quat(q_obj, r_obj.reshape(-1))
-        qa, va = self._obj_qadr, self._obj_vadr
-        d.qpos[qa:qa + 3] = p_obj
-        d.qpos[qa + 3:qa + 7] = q_obj
-        d.qvel[va:va + 6] = 0
-        mujoco.mj_forward(m, d)
-        hb = m.body("hand/base").id
-        ob = m.body(OBJECT_BODY).id
-        r1 = d.xmat[hb].reshape(3, 3)
-        q1inv, qrel = np.zeros(4), np.zeros(4)
-        mujoco.mju_negQuat(q1inv, d.xquat[hb])
-        mujoco.mju_mulQuat(qrel, q1inv, d.xquat[ob])
-        eq = m.equality(PAYLOAD_WELD).id
-        m.eq_data[eq, 0:3] = 0.0  # anchor: the object's origin
-        m.eq_data[eq, 3:6] = r1.T @ (d.xpos[ob] - d.xpos[hb])
-        m.eq_data[eq, 6:10] = qrel
-        d.eq_active[eq] = 1
-        mujoco.mj_forward(m, d)
-
-    def detach_object(self) -> None:
-        """Sim only: release the object welded by `attach_object_to_hand`."""
-        if self._obj_qadr is not None:
-            self.data.eq_active[self.model.equality(PAYLOAD_WELD).id] = 0
 
     def reset_trial(
         self,
@@ -657,7 +371,7 @@ class SimDriver(Driver):
             "object": spec.name,
             "true": {"pos": true_p.tolist(), "quat": true_q.tolist(), "spec": spec.to_dict()},
             "seed": seed,
-            **self._perceived_scene(rng, true_p, true_q, err),
+            **perceived_scene(rng, self.object_spec, self.table, true_p, true_q, err),
             "frame": "robot base (DH frame 0)",
         }
         qa = self._obj_qadr
@@ -689,54 +403,10 @@ class SimDriver(Driver):
         # "surface" normal 75 deg off, and the retry's launch pose lay on its side)
         return {
             "object": self.trial["object"],
-            **self._perceived_scene(self._look_rng, true_p, true_q, self._trial_error,
-                                    up=self.table.rotation()[:, 2]),
+            **perceived_scene(self._look_rng, self.object_spec, self.table, true_p, true_q, self._trial_error,
+                              up=self.table.rotation()[:, 2]),
             "frame": self.trial["frame"],
             "look": self._looks,
-        }
-
-    def _perceived_scene(self, rng: np.random.Generator, true_p: np.ndarray, true_q: np.ndarray,
-                         err: PerceptionError, up: np.ndarray | None = None) -> dict[str, Any]:
-        """The perceived object (pose and model, ``spec``) and support surface.
-
-        The "parts" and "box" models: the position off in 3D, each part's shape off by
-        `shape_m`, no mass unless `mass_known`; the surface is the table's plane (its
-        normal, tilted by `surface_tilt_deg`; its height under the perceived object, off
-        by `surface_height_m`), not the object's axes. The "exact" model draws as the
-        runs before it did, bit for bit: the normal is the true `up` (base frame) turned
-        by the object's orientation error, or without `up` (a reset) the perceived
-        object's up axis; the surface under the perceived object's lowest point."""
-        spec = self.object_spec
-        assert spec is not None
-        exact = err.model == "exact"
-        perceived_p, perceived_q = _perturb(rng, true_p, true_q, err, vertical=not exact)
-        if exact:
-            if up is None:  # normal = the perceived object's up axis
-                rot = np.zeros(9)
-                mujoco.mju_quat2Mat(rot, perceived_q)
-                normal = rot.reshape(3, 3)[:, 2]
-            else:  # the error's rotation (perceived = error * true) applied to the true up
-                t_inv, dq, rot = np.zeros(4), np.zeros(4), np.zeros(9)
-                mujoco.mju_negQuat(t_inv, true_q)
-                mujoco.mju_mulQuat(dq, perceived_q, t_inv)
-                mujoco.mju_quat2Mat(rot, dq)  # (not mju_rotVecQuat: the runs of record drew it so, bit for bit)
-                normal = rot.reshape(3, 3) @ np.asarray(up, float)
-        else:
-            normal = self.table.rotation()[:, 2].copy()
-        dz = rng.uniform(*err.surface_height_m) * rng.choice([-1.0, 1.0])
-        if err.surface_tilt_deg[1] > 0:  # drawn only when asked: other trials keep their draws
-            normal = _tilt(rng, normal, err.surface_tilt_deg)
-        if exact:
-            surface_point = perceived_p + np.array([0, 0, spec.lowest_point_z(perceived_q) + dz])
-            perceived_spec = spec.to_dict()
-        else:  # the table's height under the perceived object (base frame: world less the base)
-            x, y = float(perceived_p[0]), float(perceived_p[1])
-            surface_point = np.array([x, y, self.table.height_at(x, y) - ROBOT_BASE[2] + dz])
-            perceived_spec = _perceived_spec(rng, spec, err)
-        return {
-            "perceived": {"pos": perceived_p.tolist(), "quat": perceived_q.tolist()},
-            "surface": {"point": surface_point.tolist(), "normal": normal.tolist()},
-            "spec": perceived_spec,
         }
 
     def _settle_cycle(self) -> None:
@@ -744,64 +414,3 @@ class SimDriver(Driver):
             self.data.ctrl[self._arm_act] = self._brake_torque()
             mujoco.mj_step(self.model, self.data)
         self._sense()
-
-
-def _tilt(rng: np.random.Generator, normal: np.ndarray, deg: tuple[float, float]) -> np.ndarray:
-    """`normal` rotated by an angle in `deg` about a random axis perpendicular to it."""
-    a = rng.normal(size=3)
-    axis = np.cross(normal, a)
-    axis /= np.linalg.norm(axis)
-    theta = math.radians(rng.uniform(*deg))
-    # Rodrigues, axis perpendicular to normal
-    out = normal * math.cos(theta) + np.cross(axis, normal) * math.sin(theta)
-    return out / np.linalg.norm(out)
-
-
-def _perceived_spec(rng: np.random.Generator, spec: ObjectSpec, err: PerceptionError) -> dict[str, Any]:
-    """The object model a perception system gives (the "parts" or "box" model): each
-    part's type, sizes and position, sizes and coordinates off by up to `shape_m`
-    (uniform, either sign; a size at least 1 mm), its orientation in the object frame;
-    no mass unless `mass_known`, no friction. "box": one box, the object's bounding box
-    in its own frame, off the same way."""
-    m = err.shape_m
-
-    def off(v: Any, floor: float | None = None) -> list[float]:
-        out = np.asarray(v, float) + rng.uniform(-m, m, size=len(v)) if m > 0 else np.asarray(v, float)
-        return (np.maximum(out, floor) if floor is not None else out).tolist()
-
-    if err.model == "box":
-        lo, hi = spec.bounding_box()
-        part: dict[str, Any] = {"type": "box", "size": off((hi - lo) / 2, 0.001), "pos": off((hi + lo) / 2),
-                                "euler_deg": [0.0, 0.0, 0.0]}
-        if err.mass_known:
-            part["mass"] = spec.total_mass
-        return {"name": spec.name, "parts": [part]}
-    parts = []
-    for p in spec.parts:
-        q: dict[str, Any] = {"type": p.type, "size": off(p.size, 0.001), "pos": off(p.pos),
-                             "euler_deg": list(p.euler_deg)}
-        if err.mass_known:
-            q["mass"] = p.mass
-        parts.append(q)
-    return {"name": spec.name, "parts": parts}
-
-
-def _perturb(rng: np.random.Generator, p: np.ndarray, q: np.ndarray,
-             err: PerceptionError, vertical: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """A perceived pose: position off by an error of magnitude in `position_m` in a
-    random direction (in 3D; horizontal only without `vertical`, the "exact" model's
-    draw), orientation off by a rotation of angle in `orientation_deg` about a random axis."""
-    mag = rng.uniform(*err.position_m)
-    if vertical:
-        d = rng.normal(size=3)
-        pp = p + mag * d / np.linalg.norm(d)
-    else:
-        ang = rng.uniform(0, 2 * math.pi)
-        pp = p + mag * np.array([math.cos(ang), math.sin(ang), 0.0])
-    axis = rng.normal(size=3)
-    axis /= np.linalg.norm(axis)
-    theta = math.radians(rng.uniform(*err.orientation_deg))
-    dq = np.array([math.cos(theta / 2), *(math.sin(theta / 2) * axis)])
-    qq = np.zeros(4)
-    mujoco.mju_mulQuat(qq, dq, q)
-    return pp, qq

@@ -14,6 +14,8 @@ from grasp_hal.robot_model.mjcf import OPTION, WORLD_CONAFFINITY, WORLD_CONTYPE,
 from grasp_hal.sim_driver.object_mjcf import mjcf_body
 from grasp_hal.sim_driver.object_spec import ObjectSpec
 
+#: The robot base's position in the world [m] (the robot model's base height).
+ROBOT_BASE = (0.0, 0.0, BASE_HEIGHT)
 OBJECT_BODY = "object"
 TABLE_GEOM = "table"
 #: Inactive weld between the hand and the object (sim-only payload attachment).
@@ -112,7 +114,7 @@ def scene_mjcf(
     table: TableConfig = TableConfig(),
     timestep: float = 0.001,
     desc: RobotDescription = WAM7_BH280,
-    robot_base: tuple[float, float, float] = (0.0, 0.0, BASE_HEIGHT),
+    robot_base: tuple[float, float, float] = ROBOT_BASE,
     obstacles: Sequence[Mapping[str, Any]] | None = None,
 ) -> str:
     """The whole scene; the object (if any) is placed later through its free joint.

@@ -12,7 +12,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from grasp_hal.control.engine import Engine
 from grasp_hal.evaluation.trials import trial_seed
-from grasp_hal.sim_driver.driver import ROBOT_BASE, SimDriver
+from grasp_hal.sim_driver.driver import SimDriver
+from grasp_hal.sim_driver.scene import ROBOT_BASE
 from grasp_hal.services.loopback import Loopback
 
 obj, idx = sys.argv[1], int(sys.argv[2])

@@ -82,7 +82,7 @@ def test_claims_the_lift_could_not_check_are_counted_and_said():
 def test_eval_surface_error_options_reach_the_perception_error():
     from grasp_hal.cli import parser
     from grasp_hal.evaluation.cli import parse_error
-    from grasp_hal.sim_driver.driver import PerceptionError
+    from grasp_hal.sim_driver.perception_model import PerceptionError
 
     args = parser().parse_args(["eval", "--surface-error", "0.004", "--surface-tilt-error", "8"])
     err = parse_error(args)

@@ -86,7 +86,7 @@ def test_the_report_counts_the_successes_the_stricter_rule_flips():
 def test_eval_perceive_options_reach_the_perception_error_and_the_config():
     from grasp_hal.cli import parser
     from grasp_hal.evaluation.cli import parse_error
-    from grasp_hal.sim_driver.driver import PerceptionError
+    from grasp_hal.sim_driver.perception_model import PerceptionError
 
     err = parse_error(parser().parse_args(["eval"]))
     assert err["shape_m"] == 0.002 and err["surface_height_m"] == [0.0, 0.005]

@@ -10,12 +10,11 @@ import numpy as np
 import pytest
 from _sim_helpers import make_driver, quat_angle_deg
 
-import grasp_hal.sim_driver.driver as driver_module
 from grasp_hal.sim_driver.hand_fit import fit_problems
 from grasp_hal.sim_driver.object_families import FAMILIES, MATERIALS, Generated, generate, volume
 from grasp_hal.sim_driver.object_mjcf import mjcf_body
 from grasp_hal.sim_driver.object_spec import ObjectSpec, PartSpec
-from grasp_hal.sim_driver.scene import scene_mjcf
+from grasp_hal.sim_driver.scene import ROBOT_BASE, scene_mjcf
 
 N = 8 * len(FAMILIES)  # 56: eight of each family
 OBJECTS = generate(N, 11)
@@ -178,7 +177,7 @@ def test_generated_object_settles_on_the_drivers_table(family: str) -> None:
         d.cycle()
     p, q = d.object_pose()
     assert np.linalg.norm(p - p0) < 1e-3 and quat_angle_deg(q, q0) < 0.5
-    z_bottom = p[2] + driver_module.ROBOT_BASE[2] + g.spec.lowest_point_z(q)
-    xy = p[:2] + np.array(driver_module.ROBOT_BASE[:2])
+    z_bottom = p[2] + ROBOT_BASE[2] + g.spec.lowest_point_z(q)
+    xy = p[:2] + np.array(ROBOT_BASE[:2])
     assert abs(z_bottom - d.table.height_at(*xy)) < 2e-3
     assert math.isfinite(float(np.sum(d.data.qpos)))

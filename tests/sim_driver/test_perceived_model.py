@@ -11,8 +11,9 @@ import pytest
 from _sim_helpers import make_driver
 
 from grasp_hal.hal.errors import ConfigurationError
-from grasp_hal.sim_driver.driver import PerceptionError, SimDriver
+from grasp_hal.sim_driver.driver import SimDriver
 from grasp_hal.sim_driver.objects import get_object
+from grasp_hal.sim_driver.perception_model import PerceptionError
 
 
 def test_the_default_model_gives_each_part_off_by_the_shape_error_and_its_mass() -> None:
@@ -44,7 +45,7 @@ def test_the_surface_is_the_table_with_its_height_error_not_the_objects_axes() -
         point = np.array(trial["surface"]["point"])
         table_z = d.table.height_at(point[0], point[1]) - 0.0
         # base frame: the world less the robot base's height
-        from grasp_hal.sim_driver.driver import ROBOT_BASE
+        from grasp_hal.sim_driver.scene import ROBOT_BASE
 
         dz = point[2] - (table_z - ROBOT_BASE[2])
         assert abs(dz) <= 0.005 + 1e-12

@@ -17,6 +17,7 @@ from grasp_hal.hal.errors import ConfigurationError
 from grasp_hal.hal.messages import Mode, StateMsg, encode_state
 from grasp_hal.sim_driver.driver import READY_HAND, SimDriver
 from grasp_hal.sim_driver.objects import library
+from grasp_hal.sim_driver.scene import ROBOT_BASE
 
 # ------------------------------------------------------------ resting objects
 
@@ -39,8 +40,8 @@ def test_object_rests_on_the_table_without_drifting(name: str) -> None:
     assert worst_rot < 1.0
     # and it is on the table, not sunk into it or floating
     spec = library()[name]
-    z_bottom = p[2] + driver_module.ROBOT_BASE[2] + spec.lowest_point_z(q)
-    xy_world = p[:2] + np.array(driver_module.ROBOT_BASE[:2])
+    z_bottom = p[2] + ROBOT_BASE[2] + spec.lowest_point_z(q)
+    xy_world = p[:2] + np.array(ROBOT_BASE[:2])
     assert abs(z_bottom - d.table.height_at(*xy_world)) < 2e-3
 
 
