@@ -39,7 +39,7 @@ class PickPlaceParams:
     destination: tuple = param((0.0, 0.0, 0.0), -2.0, 2.0, "palm position to carry to; all zero = offset", size=3)
     offset: tuple = param((0.0, 0.12, 0.0), -0.6, 0.6, "carry by this when destination is zero [m]", size=3)
     lift_height: float = param(0.12, 0.01, 0.4, "lift height [m]")
-    retries: int = param(1, 0, 3, "further attempts [count] after a landing that turned the palm past max_tilt_deg or found no surface (a fingertip landed on the object), a grasp that missed, or a lift that feels no payload: put the hand back down, open, back off and try again from the launch, with a fresh perceived pose when look_again gets one (after a landing from the same station; otherwise centred elsewhere: at the centre of mass after a station off a protruding part, else at LaunchParams.station's rule). An addition to the paper, whose Table 1 counts one attempt: the reply's `attempts` lists them")
+    retries: int = param(1, 0, 3, "further attempts [count] after a landing that tilted or found no surface, a missed grasp or a lift that feels no payload: back off and launch again, with a fresh look when there is one (recovery.py). An addition to the paper, whose Table 1 counts one attempt; the reply's `attempts` lists them")
     backoff_force: float = param(6.0, 1.0, 30.0, "the retry's put-down stops at this change of the wrist force [N] (something still held touched down)")
     backoff_strain: float = param(300.0, 20.0, 1500.0, "and at this strain change [counts]; the back-off fails above the grasp's strain limit")
     backoff_clearance: float = param(0.01, 0.0, 0.05, "the fingertips of the opened pre-shape stay this far above where the grasp had them [m]: the hand rises by the pre-shape's extra reach before it opens")

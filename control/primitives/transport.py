@@ -29,7 +29,7 @@ class LiftParams:
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag (0.02 and inside the cap = the old law)")
     settle_s: float = param(0.3, 0.0, 3.0, "hold still this long after the lift before reading the payload [s]")
     accel: float = param(0.3, 0.0, 10.0, "ramp the lift's speed up at this rate [m/s^2] (0 = at once), so a held object is not jerked out of a friction grasp")
-    min_density: float = param(300.0, 10.0, 3000.0, "with the mass unknown, the least effective density assumed of the perceived volume [kg/m^3] (hollow tubes, packaged goods and wood are 300-900; foam, 30-150, is below it): an object that would weigh min_payload_n at it fails the hold when the wrist feels less; lighter ones go unchecked")
+    min_density: float = param(300.0, 10.0, 3000.0, "with the mass unknown, the least density assumed of the perceived volume [kg/m^3] (hollow tubes, packaged goods and wood: 300-900): an object heavier than min_payload_n at it fails the hold when the wrist feels less")
     nominal_density: float = param(1000.0, 10.0, 10000.0, "with the mass unknown, the density taken for the perceived volume to judge whether the wrist can weigh the object (sequence's light-object choice) [kg/m^3]: water's, within common plastics' 900-1400")
 
 
@@ -42,7 +42,7 @@ class TransportParams:
     squeeze_advance: float = param(0.25, 0.0, 1.0, "finger goals this far past the grasp while holding [rad]")
     i_limit: float = param(0.1, 0.0, 0.5, "clip of the pose integral, added past the speed cap, that takes up a heavy payload's sag")
     accel: float = param(0.3, 0.0, 10.0, "ramp the transport's speed up at this rate [m/s^2] (0 = at once; see LiftParams.accel)")
-    restart_stalled: bool = param(False, doc="send the hold's goals again to a finger that stalled on the object since the lift (True: the puck starts a new move and pushes on, up to squeeze_advance past the grasp; False: it holds where it stalled, fingers.held_where_stalled). Off by default, since a restarted finger builds its servo lead into a heavy object until its clutch breaks away past the strain limit; a thin or light object's pick and place sets it (pick_place._object_choice): its hold goes only THIN_SQUEEZE past the grasp, and an enveloped flat object slides out without that push")
+    restart_stalled: bool = param(False, doc="send the hold's goals again to a finger that stalled on the object since the lift, so its puck pushes on (False: it holds where it stalled). Off by default: a restarted finger builds its servo lead into a heavy object until the clutch breaks away past the strain limit; pick_place sets it for thin or light objects, whose hold is gentler")
 
 
 def squeeze(state, torque: float, advance: float = 0.25, grasp_motor: np.ndarray | None = None,  # noqa: ANN001, ANN201

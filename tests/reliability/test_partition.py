@@ -140,7 +140,7 @@ def test_partition_holds_the_driver_and_recovers(hosts, tmp_path):
     router = ["nice", "-n", "-10", sys.executable, "-c", ROUTER, f"tcp/0.0.0.0:{port}"]
     _start(h, tmp_path, "router", router, None)
     for host, module, extra in (
-        ("drv", "grasp_hal.services.driver_node", {"clock": "realtime", "nice": -10}),
+        ("drv", "grasp_hal.services.driver_node", {"driver": {"core": {"clock": "realtime"}}, "nice": -10}),
         ("ctl", "grasp_hal.services.controller_node", {"nice": -10}),
     ):
         z = {"mode": "client", "listen": [], "connect": [f"tcp/{h.router_ip(host)}:{port}"]}
