@@ -66,6 +66,16 @@ class RobotModel:
         # copy of a slice is the array fancy indexing makes
         self._arm_vcols = self._arm_vsl if isinstance(self._arm_vsl, slice) else None
 
+    def _set_state(self, q: np.ndarray, dq: np.ndarray, hand: HandState | None) -> None:
+        """The measured arm (and hand) configuration into the model's state."""
+        self._qpos[self._arm_qsl] = q
+        qvel = self._qvel
+        qvel[:] = 0
+        qvel[self._arm_vsl] = dq
+        if hand is not None:
+            self._qpos[self._hand_q] = [*hand.inner.tolist(), *hand.outer.tolist(),
+                                        *[float(hand.spread)] * self._n_spread]
+
     def update(self, q: np.ndarray, dq: np.ndarray, hand: HandState | None = None) -> None:
         """Set the measured configuration and compute kinematics and dynamics.
 
@@ -74,13 +84,7 @@ class RobotModel:
         acceleration, constraint and sensor stages: ``data``'s sensors and
         accelerations are not computed."""
         m, d = self.model, self.data
-        self._qpos[self._arm_qsl] = q
-        qvel = self._qvel
-        qvel[:] = 0
-        qvel[self._arm_vsl] = dq
-        if hand is not None:
-            self._qpos[self._hand_q] = [*hand.inner.tolist(), *hand.outer.tolist(),
-                                        *[float(hand.spread)] * self._n_spread]
+        self._set_state(q, dq, hand)
         # mj_fwdPosition's and mj_fwdVelocity's stages that make what this class reads
         # (poses, com frames, the mass matrix; com velocities, then C + g by RNE), not
         # their collision, constraint, factorisation, tendon and passive stages
@@ -97,13 +101,7 @@ class RobotModel:
         recursive Newton-Euler pass (no mass matrix built); `ddq` None is zero. It sets
         the model's configuration as `update` does, but not its mass matrix."""
         m, d = self.model, self.data
-        self._qpos[self._arm_qsl] = q
-        qvel = self._qvel
-        qvel[:] = 0
-        qvel[self._arm_vsl] = dq
-        if hand is not None:
-            self._qpos[self._hand_q] = [*hand.inner.tolist(), *hand.outer.tolist(),
-                                        *[float(hand.spread)] * self._n_spread]
+        self._set_state(q, dq, hand)
         mj = mujoco
         mj.mj_kinematics(m, d)
         mj.mj_comPos(m, d)

@@ -111,7 +111,7 @@ def test_states_every_nth_period_from_the_arm_the_servo_between_and_hold_past_th
         if core.mode != Mode.ACTIVE:
             break
     assert core.mode == Mode.HOLD and core.reason.startswith("watchdog"), core.reason
-    assert core.holding and core.servo._ref.dq.any() == 0  # the hold servo at the latched posture
+    assert core.holding and not core.servo._ref.dq.any()  # the hold servo at the latched posture
 
 
 def test_servo_gains_beyond_the_limits_are_clamped():
